@@ -1,0 +1,256 @@
+"""Typed network configuration: topology, channel model, routing, schedule, encoding.
+
+Plain frozen dataclasses (stdlib only). Field ``metadata`` holds a one-line ``doc`` and
+bounds that the scenario loader in ``cosim`` enforces with dotted-path errors; cross-field
+rules raise ``ValueError("<field>: <problem>")`` from ``__post_init__``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import ClassVar
+
+
+def _doc(text: str, **bounds: object) -> dict[str, object]:
+    return {"doc": text, **bounds}
+
+
+@dataclass(frozen=True)
+class TopologyConfig:
+    """Who hears whom: an undirected graph over agents 0..n_agents-1."""
+
+    kind: str = field(
+        default="full",
+        metadata=_doc(
+            "graph family", choices=("full", "line", "ring", "star", "grid", "geometric", "edges")
+        ),
+    )
+    n_agents: int = field(default=2, metadata=_doc("number of agents D", ge=1))
+    rows: int | None = field(default=None, metadata=_doc("grid rows (grid only; default: square)"))
+    cols: int | None = field(default=None, metadata=_doc("grid columns (grid only)"))
+    radius: float = field(
+        default=0.35, metadata=_doc("link radius in the unit square (geometric only)", gt=0.0)
+    )
+    placement_seed: int = field(
+        default=0, metadata=_doc("seed of the random node placement (geometric only)")
+    )
+    edges: tuple[tuple[int, int], ...] = field(
+        default=(), metadata=_doc("explicit undirected edges (edges only)")
+    )
+    allow_disconnected: bool = field(
+        default=False, metadata=_doc("accept a graph in which some agents cannot reach others")
+    )
+
+    def __post_init__(self) -> None:
+        if self.kind == "grid":
+            rows, cols = self.rows, self.cols
+            if rows is not None and rows < 1:
+                raise ValueError("rows: must be >= 1")
+            if cols is not None and cols < 1:
+                raise ValueError("cols: must be >= 1")
+            if rows is not None and cols is not None and rows * cols != self.n_agents:
+                raise ValueError(f"rows: rows*cols = {rows * cols} != n_agents = {self.n_agents}")
+        for k, (u, v) in enumerate(self.edges):
+            for end in (u, v):
+                if not 0 <= end < self.n_agents:
+                    raise ValueError(
+                        f"edges[{k}]: node {end} does not exist (agents are 0..{self.n_agents - 1})"
+                    )
+            if u == v:
+                raise ValueError(f"edges[{k}]: self-loop on node {u}")
+
+
+@dataclass(frozen=True)
+class ChannelConfig:
+    """Base of the channel models; ``kind`` picks the subclass."""
+
+    KIND: ClassVar[str] = ""
+    DEFAULT_KIND: ClassVar[str] = "bernoulli"
+    registry: ClassVar[dict[str, type[ChannelConfig]]] = {}
+
+    def __init_subclass__(cls, **kwargs: object) -> None:
+        super().__init_subclass__(**kwargs)
+        if cls.KIND:
+            ChannelConfig.registry[cls.KIND] = cls
+
+    @property
+    def budget_bits(self) -> float:
+        """Bits one agent may send per slot (infinite for the ideal channel)."""
+        return float(getattr(self, "bits_per_slot", float("inf")))
+
+
+@dataclass(frozen=True)
+class IdealChannelConfig(ChannelConfig):
+    """Everything sent reaches every agent at the end of the same slot, no budget.
+
+    The paper's "centralized training": a central bus, so the topology is ignored.
+    """
+
+    KIND: ClassVar[str] = "ideal"
+
+
+@dataclass(frozen=True)
+class BernoulliChannelConfig(ChannelConfig):
+    """The paper's model: independent per-agent channel access with probability p per slot."""
+
+    KIND: ClassVar[str] = "bernoulli"
+    p: float = field(default=0.3679, metadata=_doc("channel access probability per slot", ge=0.0, le=1.0))
+    bits_per_slot: int = field(default=15000, metadata=_doc("bits an agent may send per access", gt=0))
+
+
+@dataclass(frozen=True)
+class ErasureChannelConfig(ChannelConfig):
+    """Send every slot; each packet reaches each neighbour independently with probability q."""
+
+    KIND: ClassVar[str] = "erasure"
+    q: float = field(default=0.5, metadata=_doc("per-packet, per-receiver success probability", ge=0.0, le=1.0))
+    bits_per_slot: int = field(default=15000, metadata=_doc("bits an agent may send per slot", gt=0))
+    ack: bool = field(default=False, metadata=_doc("retransmit packets some neighbour missed"))
+    max_retries: int = field(default=3, metadata=_doc("retransmissions per packet with ack", ge=0))
+
+
+@dataclass(frozen=True)
+class AlohaChannelConfig(ChannelConfig):
+    """Shared medium: a receiver gets a packet only if exactly one neighbour transmitted."""
+
+    KIND: ClassVar[str] = "aloha"
+    p: float = field(default=0.1, metadata=_doc("transmit probability per slot", ge=0.0, le=1.0))
+    bits_per_slot: int = field(default=15000, metadata=_doc("bits per transmission", gt=0))
+    full_duplex: bool = field(
+        default=False, metadata=_doc("a transmitting agent can still receive in the same slot")
+    )
+
+
+@dataclass(frozen=True)
+class GilbertElliottChannelConfig(ChannelConfig):
+    """Bursty loss: each directed link follows a two-state (good/bad) Markov chain per slot."""
+
+    KIND: ClassVar[str] = "gilbert_elliott"
+    p_good_to_bad: float = field(default=0.05, metadata=_doc("P(good -> bad) per slot", ge=0.0, le=1.0))
+    p_bad_to_good: float = field(default=0.3, metadata=_doc("P(bad -> good) per slot", ge=0.0, le=1.0))
+    loss_good: float = field(default=0.0, metadata=_doc("packet loss probability in good", ge=0.0, le=1.0))
+    loss_bad: float = field(default=1.0, metadata=_doc("packet loss probability in bad", ge=0.0, le=1.0))
+    bits_per_slot: int = field(default=15000, metadata=_doc("bits an agent may send per slot", gt=0))
+
+    def __post_init__(self) -> None:
+        if self.p_good_to_bad + self.p_bad_to_good == 0.0:
+            raise ValueError("p_bad_to_good: the chain never moves (both transition probabilities 0)")
+
+
+@dataclass(frozen=True)
+class RoutingConfig:
+    """How received items travel on: flooding (relay to neighbours) or single hop only."""
+
+    kind: str = field(default="flooding", metadata=_doc("forwarding protocol", choices=("flooding", "none")))
+    relay_order: str = field(
+        default="freshest", metadata=_doc("which relayed item goes first", choices=("freshest", "fifo"))
+    )
+    relay_share: float = field(
+        default=0.5,
+        metadata=_doc("share of a node's sends given to relayed items when both are waiting", ge=0.0, le=1.0),
+    )
+    prune: bool = field(
+        default=True,
+        metadata=_doc("skip relaying when every neighbour already heard the same transmission"),
+    )
+    relay_max_age: int = field(
+        default=1000, metadata=_doc("relayed tuples older than this many steps are dropped", ge=1)
+    )
+
+
+@dataclass(frozen=True)
+class ScheduleConfig:
+    """Base of the transmit schedules (what a node puts in its budget)."""
+
+    KIND: ClassVar[str] = ""
+    DEFAULT_KIND: ClassVar[str] = "alternate"
+    registry: ClassVar[dict[str, type[ScheduleConfig]]] = {}
+
+    tuple_order: str = field(
+        default="newest", metadata=_doc("order of queued own tuples", choices=("newest", "fifo"))
+    )
+    tuple_queue: int = field(
+        default=1000, metadata=_doc("own tuples kept waiting; older ones are dropped", ge=1)
+    )
+
+    def __init_subclass__(cls, **kwargs: object) -> None:
+        super().__init_subclass__(**kwargs)
+        if cls.KIND:
+            ScheduleConfig.registry[cls.KIND] = cls
+
+
+@dataclass(frozen=True)
+class AlternateScheduleConfig(ScheduleConfig):
+    """The paper's: one complete policy version, then a batch of tuples, and again."""
+
+    KIND: ClassVar[str] = "alternate"
+    tuples_per_batch: int = field(default=33, metadata=_doc("tuples sent between two policy versions", ge=1))
+
+
+@dataclass(frozen=True)
+class ShareScheduleConfig(ScheduleConfig):
+    """A fixed share of a node's access slots carries policies, the rest tuples."""
+
+    KIND: ClassVar[str] = "share"
+    policy_share: float = field(
+        default=0.5, metadata=_doc("fraction of access slots for policies (1 = only policies)", ge=0.0, le=1.0)
+    )
+
+
+@dataclass(frozen=True)
+class EncodingConfig:
+    """How items become bits (see docs: 986 float32 values -> 3 packets of 15000 bits)."""
+
+    value: str = field(default="float32", metadata=_doc("number encoding", choices=("float32", "float16")))
+    header_bits: int = field(default=64, metadata=_doc("bits of header per packet", ge=0))
+
+    @property
+    def value_bits(self) -> int:
+        return 32 if self.value == "float32" else 16
+
+
+@dataclass(frozen=True)
+class OutageConfig:
+    """A window of slots [start, end) in which a node, or a link, carries nothing."""
+
+    start: int = field(metadata=_doc("first slot of the outage", ge=0))
+    end: int = field(metadata=_doc("first slot after the outage", ge=0))
+    node: int | None = field(default=None, metadata=_doc("the agent that is down"))
+    link: tuple[int, int] | None = field(default=None, metadata=_doc("the undirected link that is down"))
+
+    def __post_init__(self) -> None:
+        if self.end <= self.start:
+            raise ValueError(f"end: must be > start ({self.start}), got {self.end}")
+        if (self.node is None) == (self.link is None):
+            raise ValueError("node: give exactly one of node or link")
+
+
+@dataclass(frozen=True)
+class NetworkConfig:
+    """Everything about the network between the agents."""
+
+    topology: TopologyConfig = field(default_factory=TopologyConfig, metadata=_doc("the graph"))
+    channel: ChannelConfig = field(default_factory=BernoulliChannelConfig, metadata=_doc("the channel model"))
+    routing: RoutingConfig = field(default_factory=RoutingConfig, metadata=_doc("forwarding"))
+    schedule: ScheduleConfig = field(
+        default_factory=AlternateScheduleConfig, metadata=_doc("what each node sends")
+    )
+    encoding: EncodingConfig = field(default_factory=EncodingConfig, metadata=_doc("bits per item"))
+    slots_per_step: int = field(default=1, metadata=_doc("channel slots per environment step", ge=1))
+    delay_slots: int = field(default=0, metadata=_doc("propagation delay added to every delivery", ge=0))
+    outages: tuple[OutageConfig, ...] = field(default=(), metadata=_doc("scheduled node/link outages"))
+    record_deliveries: bool = field(default=True, metadata=_doc("keep one record per received packet"))
+
+    def __post_init__(self) -> None:
+        n = self.topology.n_agents
+        budget = self.channel.budget_bits
+        if budget <= self.encoding.header_bits:
+            raise ValueError(
+                f"channel.bits_per_slot: {int(budget)} bits cannot hold one packet header "
+                f"of {self.encoding.header_bits} bits"
+            )
+        for k, o in enumerate(self.outages):
+            ends = [o.node] if o.node is not None else list(o.link or ())
+            for end in ends:
+                if not 0 <= end < n:
+                    raise ValueError(f"outages[{k}]: node {end} does not exist (agents are 0..{n - 1})")

@@ -1,0 +1,233 @@
+"""Channel models: when a node may send, and which neighbours hear each packet.
+
+Each model answers two questions for the network:
+
+* ``gap(node)``: slots from one access opportunity of ``node`` to its next (>= 1), drawn
+  directly (geometric for Bernoulli and ALOHA), so an idle slot costs nothing;
+* ``hear(slot, transmissions, neighbours)``: for the packets sent in ``slot``, the
+  (sender, receiver, packet) triples that arrive at the end of the slot.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Sequence
+
+import numpy as np
+
+from channels.config import (
+    AlohaChannelConfig,
+    BernoulliChannelConfig,
+    ChannelConfig,
+    ErasureChannelConfig,
+    GilbertElliottChannelConfig,
+    IdealChannelConfig,
+)
+from channels.packets import Packet
+
+Transmission = tuple[int, list[Packet]]
+NEVER = 1 << 62
+_BLOCK = 512
+
+
+class GapSampler:
+    """Geometric gaps drawn in blocks (one numpy call per 512 accesses, not per access)."""
+
+    def __init__(self, p: float, rng: np.random.Generator) -> None:
+        self.p = p
+        self.rng = rng
+        self.buf: list[int] = []
+
+    def next(self) -> int:
+        if self.p <= 0.0:
+            return NEVER
+        if self.p >= 1.0:
+            return 1
+        if not self.buf:
+            self.buf = self.rng.geometric(self.p, _BLOCK)[::-1].tolist()
+        return self.buf.pop()
+
+    def to_state(self) -> list[int]:
+        return list(self.buf)
+
+    def load_state(self, buf: list[int]) -> None:
+        self.buf = list(buf)
+
+
+class ChannelModel:
+    """Base: every slot is an access opportunity and every neighbour hears every packet."""
+
+    #: True when hearing depends on who else sent in the slot (collisions).
+    joint = False
+    #: True when the sender learns which neighbours missed a packet (for retransmission).
+    acks = False
+    max_retries = 0
+
+    def __init__(self, cfg: ChannelConfig, n_agents: int, rng: np.random.Generator) -> None:
+        self.cfg = cfg
+        self.n = n_agents
+        self.rng = rng
+
+    @property
+    def budget(self) -> float:
+        return self.cfg.budget_bits
+
+    def first_access(self, node: int) -> int:
+        """Slot of ``node``'s first access (counting from slot 0)."""
+        return self.gap(node) - 1
+
+    def gap(self, node: int) -> int:
+        return 1
+
+    def hear(
+        self, slot: int, txs: Sequence[Transmission], nbrs: Sequence[Sequence[int]]
+    ) -> Iterator[tuple[int, int, Packet]]:
+        for sender, pkts in txs:
+            for r in nbrs[sender]:
+                for pkt in pkts:
+                    yield sender, r, pkt
+
+    def to_state(self) -> dict[str, object]:
+        return {}
+
+    def load_state(self, state: dict[str, object]) -> None:
+        return None
+
+
+class IdealChannel(ChannelModel):
+    """Every slot, every packet reaches every other agent (a central bus)."""
+
+    def hear(
+        self, slot: int, txs: Sequence[Transmission], nbrs: Sequence[Sequence[int]]
+    ) -> Iterator[tuple[int, int, Packet]]:
+        for sender, pkts in txs:
+            for r in range(self.n):
+                if r != sender:
+                    for pkt in pkts:
+                        yield sender, r, pkt
+
+
+class BernoulliChannel(ChannelModel):
+    """Independent access with probability p per slot; with access, all neighbours hear."""
+
+    def __init__(self, cfg: BernoulliChannelConfig, n_agents: int, rng: np.random.Generator) -> None:
+        super().__init__(cfg, n_agents, rng)
+        self.samplers = [GapSampler(cfg.p, rng) for _ in range(n_agents)]
+
+    def gap(self, node: int) -> int:
+        return self.samplers[node].next()
+
+    def to_state(self) -> dict[str, object]:
+        return {"buffers": [s.to_state() for s in self.samplers]}
+
+    def load_state(self, state: dict[str, object]) -> None:
+        for s, buf in zip(self.samplers, state["buffers"], strict=True):  # type: ignore[arg-type]
+            s.load_state(buf)
+
+
+class AlohaChannel(BernoulliChannel):
+    """Slotted ALOHA on one shared medium per neighbourhood: collisions destroy packets."""
+
+    joint = True
+
+    def __init__(self, cfg: AlohaChannelConfig, n_agents: int, rng: np.random.Generator) -> None:
+        super().__init__(cfg, n_agents, rng)  # type: ignore[arg-type]
+        self.full_duplex = cfg.full_duplex
+
+    def hear(
+        self, slot: int, txs: Sequence[Transmission], nbrs: Sequence[Sequence[int]]
+    ) -> Iterator[tuple[int, int, Packet]]:
+        senders = {s for s, _ in txs}
+        heard: dict[int, int] = {}
+        for s in senders:
+            for r in nbrs[s]:
+                heard[r] = heard.get(r, 0) + 1
+        for sender, pkts in txs:
+            for r in nbrs[sender]:
+                if heard[r] == 1 and (self.full_duplex or r not in senders):
+                    for pkt in pkts:
+                        yield sender, r, pkt
+
+
+class ErasureChannel(ChannelModel):
+    """Send every slot; each packet reaches each neighbour with probability q."""
+
+    def __init__(self, cfg: ErasureChannelConfig, n_agents: int, rng: np.random.Generator) -> None:
+        super().__init__(cfg, n_agents, rng)
+        self.q = cfg.q
+        self.acks = cfg.ack
+        self.max_retries = cfg.max_retries
+
+    def hear(
+        self, slot: int, txs: Sequence[Transmission], nbrs: Sequence[Sequence[int]]
+    ) -> Iterator[tuple[int, int, Packet]]:
+        for sender, pkts in txs:
+            rs = nbrs[sender]
+            if not rs or not pkts:
+                continue
+            ok = self.rng.random((len(pkts), len(rs))) < self.q
+            for k, pkt in enumerate(pkts):
+                row = ok[k]
+                for c, r in enumerate(rs):
+                    if row[c]:
+                        yield sender, r, pkt
+
+
+class GilbertElliottChannel(ChannelModel):
+    """Send every slot; each directed link has its own good/bad Markov state.
+
+    The state of a link is advanced lazily from the last slot it was looked at, with the
+    closed-form t-step transition of the two-state chain, so links cost per use.
+    """
+
+    def __init__(
+        self, cfg: GilbertElliottChannelConfig, n_agents: int, rng: np.random.Generator
+    ) -> None:
+        super().__init__(cfg, n_agents, rng)
+        a, b = cfg.p_good_to_bad, cfg.p_bad_to_good
+        self.a, self.b = a, b
+        self.pi_bad = a / (a + b)
+        self.lam = 1.0 - a - b
+        self.loss = (cfg.loss_good, cfg.loss_bad)
+        self.state: dict[tuple[int, int], list[int]] = {}  # link -> [bad, slot]
+
+    def _link_bad(self, link: tuple[int, int], slot: int) -> int:
+        st = self.state.get(link)
+        if st is None:
+            bad = int(self.rng.random() < self.pi_bad)  # start in the stationary law
+        else:
+            dt = slot - st[1]
+            if dt == 0:
+                return st[0]
+            p_bad = self.pi_bad + ((1.0 if st[0] else 0.0) - self.pi_bad) * self.lam**dt
+            bad = int(self.rng.random() < p_bad)
+        self.state[link] = [bad, slot]
+        return bad
+
+    def hear(
+        self, slot: int, txs: Sequence[Transmission], nbrs: Sequence[Sequence[int]]
+    ) -> Iterator[tuple[int, int, Packet]]:
+        for sender, pkts in txs:
+            for r in nbrs[sender]:
+                loss = self.loss[self._link_bad((sender, r), slot)]
+                for pkt in pkts:
+                    if loss <= 0.0 or self.rng.random() >= loss:
+                        yield sender, r, pkt
+
+    def to_state(self) -> dict[str, object]:
+        return {"links": [[u, v, s[0], s[1]] for (u, v), s in sorted(self.state.items())]}
+
+    def load_state(self, state: dict[str, object]) -> None:
+        self.state = {(u, v): [bad, t] for u, v, bad, t in state["links"]}  # type: ignore[union-attr, misc]
+
+
+def build_channel(cfg: ChannelConfig, n_agents: int, rng: np.random.Generator) -> ChannelModel:
+    """The model for a channel config."""
+    models: dict[type, type[ChannelModel]] = {
+        IdealChannelConfig: IdealChannel,
+        BernoulliChannelConfig: BernoulliChannel,
+        AlohaChannelConfig: AlohaChannel,
+        ErasureChannelConfig: ErasureChannel,
+        GilbertElliottChannelConfig: GilbertElliottChannel,
+    }
+    return models[type(cfg)](cfg, n_agents, rng)  # type: ignore[arg-type]
+

@@ -1,0 +1,34 @@
+"""The unit that travels: one packet, a policy fragment or a run of tuples."""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+POLICY = 0
+DATA = 1
+KIND_NAMES = ("policy", "data")
+
+
+class Packet(NamedTuple):
+    """One packet on the air.
+
+    For a policy fragment ``seq`` is the version (the step at which the origin snapshotted
+    its policy), ``frag`` the fragment index and ``count`` the number of fragments of that
+    version. For tuples ``seq`` is the first step of a run of ``count`` consecutive steps of
+    the origin's local tuples and ``frag`` is 0. ``hops`` counts transmissions including
+    this one. ``payload`` is the policy snapshot shared by all fragments of a version (the
+    simulation carries content by reference; the bits are accounted in ``bits``).
+    """
+
+    kind: int
+    origin: int
+    seq: int
+    frag: int
+    count: int
+    bits: int
+    hops: int
+    payload: Any = None
+
+    def relayed(self) -> Packet:
+        """The same packet as sent again by a relay, one hop further."""
+        return self._replace(hops=self.hops + 1)

@@ -1,0 +1,152 @@
+"""AoI analytics on the compact sawtooth records (pandas at the edge, numpy inside).
+
+An AoI table has one row per change: ``step, receiver, origin, kind, ref``; within a
+series (receiver, origin, kind) the age at step n is ``n - ref`` of the last row with
+``step <= n``. Before a series' first row nothing has arrived and the age is undefined
+(NaN in expansions, left out of statistics). Ages are time averages over steps, never
+averages over deliveries.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+import numpy as np
+import pandas as pd
+
+from channels.aoi import AOI_KINDS, AoiLog
+
+SERIES = ["receiver", "origin", "kind"]
+
+
+def aoi_frame(log: AoiLog) -> pd.DataFrame:
+    """The network's change records as a tidy DataFrame (``kind`` as a category)."""
+    df = pd.DataFrame(
+        {
+            "step": np.asarray(log.step, dtype=np.int64),
+            "receiver": np.asarray(log.receiver, dtype=np.int32),
+            "origin": np.asarray(log.origin, dtype=np.int32),
+            "kind": pd.Categorical.from_codes(np.asarray(log.kind, dtype=np.int8), list(AOI_KINDS)),
+            "ref": np.asarray(log.ref, dtype=np.int64),
+        }
+    )
+    return _dedupe_steps(df)
+
+
+def _dedupe_steps(df: pd.DataFrame) -> pd.DataFrame:
+    """Keep the last record of a series within one step (several deliveries per step)."""
+    if df.empty:
+        return df
+    df = df.sort_values(["receiver", "origin", "kind", "step"], kind="stable")
+    last = ~df.duplicated(subset=["receiver", "origin", "kind", "step"], keep="last")
+    return df[last].reset_index(drop=True)
+
+
+def segments(df: pd.DataFrame, steps: int) -> pd.DataFrame:
+    """Each record becomes a segment ``[start, end)`` of steps with ages ``lo..hi``."""
+    df = _dedupe_steps(df)
+    if df.empty:
+        return df.assign(end=pd.Series(dtype=np.int64), lo=pd.Series(dtype=np.int64), hi=pd.Series(dtype=np.int64), updated=pd.Series(dtype=bool))
+    start = df["step"].to_numpy()
+    nxt = np.empty_like(start)
+    nxt[:-1] = start[1:]
+    same = np.zeros(len(df), dtype=bool)
+    keys = df[SERIES].to_numpy()
+    same[:-1] = (keys[:-1] == keys[1:]).all(axis=1)
+    end = np.where(same, nxt, steps)
+    ref = df["ref"].to_numpy()
+    out = df.assign(end=end, lo=start - ref, hi=end - 1 - ref, updated=same)
+    return out[out["end"] > out["step"]].reset_index(drop=True)
+
+
+def expand(df: pd.DataFrame, steps: int) -> pd.DataFrame:
+    """Per-step ages, one column per series: index = step, columns = (receiver, origin, kind)."""
+    out = {}
+    for key, g in _dedupe_steps(df).groupby(SERIES, observed=True, sort=True):
+        ages = np.full(steps, np.nan)
+        st = g["step"].to_numpy()
+        ref = g["ref"].to_numpy()
+        n = np.arange(steps)
+        idx = np.searchsorted(st, n, side="right") - 1
+        ok = idx >= 0
+        ages[ok] = n[ok] - ref[idx[ok]]
+        out[key] = ages
+    frame = pd.DataFrame(out, index=pd.RangeIndex(steps, name="step"))
+    if len(frame.columns):
+        frame.columns = pd.MultiIndex.from_tuples(frame.columns, names=SERIES)
+    return frame
+
+
+def _exceed(lo: np.ndarray, hi: np.ndarray, x: float) -> float:
+    """Number of steps with age > x over segments with ages lo..hi (inclusive)."""
+    first = np.maximum(lo, np.floor(x) + 1)
+    return float(np.clip(hi - first + 1, 0, None).sum())
+
+
+def _quantile(lo: np.ndarray, hi: np.ndarray, q: float) -> float:
+    total = float((hi - lo + 1).sum())
+    target = (1.0 - q) * total
+    a, b = int(lo.min()) - 1, int(hi.max())
+    while b - a > 1:  # smallest x with count(age > x) <= target
+        mid = (a + b) // 2
+        if _exceed(lo, hi, mid) <= target:
+            b = mid
+        else:
+            a = mid
+    return float(b)
+
+
+def series_stats(seg: pd.DataFrame, moments: Iterable[int] = (1, 2, 3)) -> dict[str, float]:
+    lo = seg["lo"].to_numpy(dtype=np.float64)
+    hi = seg["hi"].to_numpy(dtype=np.float64)
+    length = hi - lo + 1
+    total = length.sum()
+    mean = float(((lo + hi) * length / 2.0).sum() / total)
+    peaks = hi[seg["updated"].to_numpy()]
+    out = {
+        "mean": mean,
+        "peak_mean": float(peaks.mean()) if len(peaks) else float(hi.max()),
+        "p99": _quantile(lo, hi, 0.99),
+        "max": float(hi.max()),
+        "steps": float(total),
+    }
+    for q in moments:
+        # sum_{a=lo}^{hi} a^q via integer power sums, exact for q <= 3
+        out[f"m{q}"] = float(_power_sum(lo, hi, q).sum() / total)
+    return out
+
+
+def _power_sum(lo: np.ndarray, hi: np.ndarray, q: int) -> np.ndarray:
+    def s(n: np.ndarray) -> np.ndarray:  # sum_{a=0}^{n} a^q
+        if q == 1:
+            return n * (n + 1) / 2
+        if q == 2:
+            return n * (n + 1) * (2 * n + 1) / 6
+        if q == 3:
+            return (n * (n + 1) / 2) ** 2
+        raise ValueError(f"moments: q = {q} not supported (1..3)")
+
+    return s(hi) - s(lo - 1)
+
+
+def aoi_summary(df: pd.DataFrame, steps: int) -> pd.DataFrame:
+    """Time-average, mean peak, p99, max and moments E[tau^q] per series."""
+    seg = segments(df, steps)
+    rows = []
+    for (r, o, k), g in seg.groupby(SERIES, observed=True, sort=True):
+        rows.append({"receiver": int(r), "origin": int(o), "kind": str(k), **series_stats(g)})
+    return pd.DataFrame(rows, columns=["receiver", "origin", "kind", "mean", "peak_mean", "p99", "max", "steps", "m1", "m2", "m3"])
+
+
+def ccdf(df: pd.DataFrame, steps: int, xs: Iterable[int] | None = None) -> pd.DataFrame:
+    """P(age > x) per series (time fraction), on a grid of x (default 0..max age)."""
+    seg = segments(df, steps)
+    rows = []
+    for (r, o, k), g in seg.groupby(SERIES, observed=True, sort=True):
+        lo = g["lo"].to_numpy(dtype=np.float64)
+        hi = g["hi"].to_numpy(dtype=np.float64)
+        total = float((hi - lo + 1).sum())
+        grid = np.arange(int(hi.max()) + 1) if xs is None else np.asarray(list(xs))
+        for x in grid:
+            rows.append({"receiver": int(r), "origin": int(o), "kind": str(k), "x": int(x), "p": _exceed(lo, hi, x) / total})
+    return pd.DataFrame(rows, columns=["receiver", "origin", "kind", "x", "p"])

@@ -1,0 +1,145 @@
+"""Command line: ``cosim run | validate | bench | sweep | report``.
+
+User mistakes (bad scenario fields, missing files, a directory that is not a run) print
+one line ``error: <field>: <problem>`` and exit with code 2, without a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from importlib import resources
+from pathlib import Path
+
+from cosim.configload import ConfigError
+
+EXIT_USER_ERROR = 2
+
+
+def default_scenario_path() -> Path:
+    return Path(str(resources.files("cosim") / "scenarios" / "default.yaml"))
+
+
+def _scenario(args: argparse.Namespace):  # type: ignore[no-untyped-def]
+    from cosim.scenario import load_scenario
+
+    path = Path(args.file) if args.file else default_scenario_path()
+    return load_scenario(path, args.set or [])
+
+
+def cmd_validate(args: argparse.Namespace) -> int:
+    from cosim.scenario import dump_scenario
+
+    sc = _scenario(args)
+    sys.stdout.write(dump_scenario(sc))
+    return 0
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from cosim.runner import run_to_dir
+
+    sc = _scenario(args)
+    out = Path(args.out) if args.out else Path("runs") / sc.name
+    summary = run_to_dir(sc, out, resume=args.resume, progress=None if not args.quiet else False)
+    brief = {k: summary[k] for k in ("name", "steps", "wall_s") if k in summary}
+    for key in ("final_eval_reward", "steps_per_s", "agent_slots_per_s"):
+        if summary.get(key) is not None:
+            brief[key] = summary[key]
+    print(json.dumps(brief))
+    print(f"results in {out}/", file=sys.stderr)
+    return 0
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    if args.what == "network":
+        from cosim.bench import bench_network
+
+        for line in bench_network(quick=args.quick):
+            print(json.dumps(line), flush=True)
+        return 0
+    from cosim.bench import bench_train
+
+    print(json.dumps(bench_train(steps=args.steps)), flush=True)
+    return 0
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from cosim.sweep import run_sweep
+
+    run_sweep(
+        Path(args.file),
+        Path(args.out),
+        overrides=args.set or [],
+        workers=args.workers,
+        backend=args.backend,
+        scheduler=args.scheduler,
+        progress=None if not args.quiet else False,
+    )
+    return 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    from cosim.report import write_report
+
+    out = write_report(Path(args.dir), Path(args.out) if args.out else None)
+    print(f"report in {out}/", file=sys.stderr)
+    return 0
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="cosim", description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="command", required=True)
+
+    def scenario_args(sp: argparse.ArgumentParser) -> None:
+        sp.add_argument("file", nargs="?", help="scenario YAML (default: the built-in default scenario)")
+        sp.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a dotted key, e.g. network.channel.p=0.0183")
+
+    sp = sub.add_parser("run", help="run a scenario and write its results")
+    scenario_args(sp)
+    sp.add_argument("--out", help="result directory (default: runs/<name>)")
+    sp.add_argument("--resume", action="store_true", help="continue from the last checkpoint in --out")
+    sp.add_argument("--quiet", action="store_true", help="no progress bar")
+    sp.set_defaults(func=cmd_run)
+
+    sp = sub.add_parser("validate", help="check a scenario and print the resolved config")
+    scenario_args(sp)
+    sp.set_defaults(func=cmd_validate)
+
+    sp = sub.add_parser("bench", help="print speed figures as JSON lines")
+    sp.add_argument("what", choices=("network", "train"))
+    sp.add_argument("--quick", action="store_true", help="shorter network cases")
+    sp.add_argument("--steps", type=int, default=200, help="timed training steps")
+    sp.set_defaults(func=cmd_bench)
+
+    sp = sub.add_parser("sweep", help="run every combination of a scenario's sweep grid and seeds")
+    sp.add_argument("file")
+    sp.add_argument("--out", required=True)
+    sp.add_argument("--set", action="append", metavar="KEY=VALUE")
+    sp.add_argument("--workers", type=int, default=1)
+    sp.add_argument("--backend", choices=("local", "dask"), default="local")
+    sp.add_argument("--scheduler", help="Dask scheduler address (with --backend dask)")
+    sp.add_argument("--quiet", action="store_true")
+    sp.set_defaults(func=cmd_sweep)
+
+    sp = sub.add_parser("report", help="figures and tables for a run or a sweep directory")
+    sp.add_argument("dir")
+    sp.add_argument("--out", help="where to write (default: DIR/report)")
+    sp.set_defaults(func=cmd_report)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_USER_ERROR
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,274 @@
+"""Build typed, frozen config dataclasses from plain YAML data, with dotted-path errors.
+
+Every component package (``channels``, ``learners``, ``cosim.tasks``) declares its configs
+as frozen dataclasses using only the standard library: a field's ``metadata`` carries a
+one-line ``doc`` and optional bounds (``ge``, ``gt``, ``le``, ``lt``) or ``choices``; a
+class-level ``registry`` on a base class turns a field into a tagged union selected by
+``kind``; cross-field checks live in ``__post_init__`` and raise
+``ValueError("<field>: <problem>")``. This module is the one place that reads dicts into
+those classes, so every user mistake is reported the same way: ``ConfigError`` with the
+dotted path of the offending field.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+import types
+import typing
+from collections.abc import Mapping
+from typing import Any, get_args, get_origin
+
+import yaml
+
+
+class ConfigError(ValueError):
+    """A user mistake in a scenario: ``path`` is the dotted field, ``problem`` what is wrong."""
+
+    def __init__(self, path: str, problem: str) -> None:
+        self.path = path or "<root>"
+        self.problem = problem
+        super().__init__(f"{self.path}: {problem}")
+
+
+_E_POWER = re.compile(r"^\s*e\^\(?\s*([-+]?\d+(?:\.\d*)?)\s*\)?\s*$")
+
+
+def _parse_float_text(text: str) -> float | None:
+    """Accept what PyYAML (YAML 1.1) leaves as a string (``1e-3``) and the paper's ``e^-4``."""
+    m = _E_POWER.match(text)
+    if m:
+        return math.exp(float(m.group(1)))
+    try:
+        return float(text)
+    except ValueError:
+        return None
+
+
+def _type_name(tp: Any) -> str:
+    return getattr(tp, "__name__", str(tp))
+
+
+def _is_config_class(tp: Any) -> bool:
+    return isinstance(tp, type) and dataclasses.is_dataclass(tp)
+
+
+def _registry(tp: Any) -> dict[str, type] | None:
+    reg = getattr(tp, "registry", None) if isinstance(tp, type) else None
+    return reg if isinstance(reg, dict) else None
+
+
+def _coerce(value: Any, tp: Any, path: str) -> Any:
+    """Check ``value`` against the annotation ``tp`` and convert where YAML is ambiguous."""
+    origin = get_origin(tp)
+    if tp is Any:
+        return value
+    if origin in (typing.Union, types.UnionType):
+        args = get_args(tp)
+        if value is None:
+            if type(None) in args:
+                return None
+            raise ConfigError(path, "must not be null")
+        errors = []
+        for arg in args:
+            if arg is type(None):
+                continue
+            try:
+                return _coerce(value, arg, path)
+            except ConfigError as exc:
+                errors.append(exc.problem)
+        raise ConfigError(path, errors[0] if len(errors) == 1 else " or ".join(errors))
+    if origin is typing.Literal:
+        choices = get_args(tp)
+        if value not in choices:
+            raise ConfigError(path, f"must be one of {', '.join(map(str, choices))}, got {value!r}")
+        return value
+    if value is None:
+        raise ConfigError(path, f"must be a {_type_name(tp)}, got null")
+    if _registry(tp) is not None or _is_config_class(tp):
+        return build(tp, value, path)
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(path, f"must be true or false, got {value!r}")
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            if isinstance(value, float) and value.is_integer():
+                return int(value)
+            raise ConfigError(path, f"must be an integer, got {value!r}")
+        return value
+    if tp is float:
+        if isinstance(value, bool):
+            raise ConfigError(path, f"must be a number, got {value!r}")
+        if isinstance(value, int | float):
+            return float(value)
+        if isinstance(value, str):
+            parsed = _parse_float_text(value)
+            if parsed is not None:
+                return parsed
+        raise ConfigError(path, f"must be a number, got {value!r}")
+    if tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(path, f"must be a string, got {value!r}")
+        return value
+    if origin in (tuple, list):
+        if not isinstance(value, list | tuple):
+            raise ConfigError(path, f"must be a list, got {value!r}")
+        args = get_args(tp)
+        if origin is tuple and len(args) == 2 and args[1] is Ellipsis:
+            items = [_coerce(v, args[0], f"{path}[{k}]") for k, v in enumerate(value)]
+        elif origin is tuple and args:
+            if len(args) != len(value):
+                raise ConfigError(path, f"must have {len(args)} items, got {len(value)}")
+            items = [_coerce(v, a, f"{path}[{k}]") for k, (v, a) in enumerate(zip(value, args, strict=True))]
+        else:
+            item_tp = args[0] if args else Any
+            items = [_coerce(v, item_tp, f"{path}[{k}]") for k, v in enumerate(value)]
+        return tuple(items) if origin is tuple else items
+    if origin in (dict, Mapping) or tp is dict:
+        if not isinstance(value, Mapping):
+            raise ConfigError(path, f"must be a mapping, got {value!r}")
+        args = get_args(tp)
+        val_tp = args[1] if len(args) == 2 else Any
+        return {str(k): _coerce(v, val_tp, f"{path}.{k}") for k, v in value.items()}
+    raise ConfigError(path, f"unsupported field type {tp!r}")
+
+
+def _check_bounds(value: Any, meta: Mapping[str, Any], path: str) -> None:
+    if "choices" in meta and value not in meta["choices"]:
+        raise ConfigError(path, f"must be one of {', '.join(map(str, meta['choices']))}, got {value!r}")
+    if not isinstance(value, int | float) or isinstance(value, bool):
+        return
+    if isinstance(value, float) and math.isnan(value):
+        raise ConfigError(path, "must not be NaN")
+    for key, ok, word in (
+        ("ge", lambda v, b: v >= b, ">="),
+        ("gt", lambda v, b: v > b, ">"),
+        ("le", lambda v, b: v <= b, "<="),
+        ("lt", lambda v, b: v < b, "<"),
+    ):
+        if key in meta and not ok(value, meta[key]):
+            raise ConfigError(path, f"must be {word} {meta[key]}, got {value}")
+
+
+def build(cls: type, data: Any, path: str = "") -> Any:
+    """Build ``cls`` (a config dataclass, or a registry base picking a subclass by ``kind``)."""
+    if isinstance(data, cls) if isinstance(cls, type) else False:
+        return data
+    if not isinstance(data, Mapping):
+        raise ConfigError(path, f"must be a mapping, got {data!r}")
+    data = dict(data)
+    reg = _registry(cls)
+    if reg is not None and not getattr(cls, "KIND", ""):
+        kind = data.pop("kind", getattr(cls, "DEFAULT_KIND", None))
+        if kind is None:
+            raise ConfigError(_join(path, "kind"), f"is required (one of {', '.join(sorted(reg))})")
+        if kind not in reg:
+            raise ConfigError(_join(path, "kind"), f"unknown kind {kind!r} (one of {', '.join(sorted(reg))})")
+        cls = reg[kind]
+    elif "kind" in data and getattr(cls, "KIND", None):
+        if data["kind"] != cls.KIND:
+            raise ConfigError(_join(path, "kind"), f"must be {cls.KIND!r}, got {data['kind']!r}")
+        data.pop("kind")
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    unknown = sorted(set(data) - set(fields))
+    if unknown:
+        known = ", ".join(sorted(fields)) or "none"
+        raise ConfigError(_join(path, unknown[0]), f"unknown key (known: {known})")
+    kwargs: dict[str, Any] = {}
+    for name, f in fields.items():
+        sub = _join(path, name)
+        if name in data:
+            value = _coerce(data[name], hints[name], sub)
+            _check_bounds(value, f.metadata, sub)
+            kwargs[name] = value
+        elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+            raise ConfigError(sub, "is required")
+    try:
+        return cls(**kwargs)
+    except ConfigError:
+        raise
+    except (ValueError, TypeError) as exc:
+        raise _as_config_error(exc, path) from None
+
+
+def _as_config_error(exc: Exception, path: str) -> ConfigError:
+    text = str(exc)
+    field, sep, problem = text.partition(": ")
+    if sep and re.fullmatch(r"[A-Za-z_][\w.\[\]]*", field):
+        return ConfigError(_join(path, field), problem)
+    return ConfigError(path, text)
+
+
+def _join(path: str, name: str) -> str:
+    return f"{path}.{name}" if path else name
+
+
+def to_dict(cfg: Any) -> Any:
+    """The resolved config as plain YAML-ready data (``kind`` first for tagged unions)."""
+    if dataclasses.is_dataclass(cfg) and not isinstance(cfg, type):
+        out: dict[str, Any] = {}
+        kind = getattr(type(cfg), "KIND", "")
+        if kind:
+            out["kind"] = kind
+        for f in dataclasses.fields(cfg):
+            out[f.name] = to_dict(getattr(cfg, f.name))
+        return out
+    if isinstance(cfg, tuple | list):
+        return [to_dict(v) for v in cfg]
+    if isinstance(cfg, Mapping):
+        return {k: to_dict(v) for k, v in cfg.items()}
+    return cfg
+
+
+def parse_override(text: str) -> tuple[list[str], Any]:
+    """Split ``a.b.c=value``; the value is parsed as YAML so ``true``, ``3``, ``[1, 2]`` work."""
+    key, sep, raw = text.partition("=")
+    if not sep or not key.strip():
+        raise ConfigError("--set", f"expected KEY=VALUE, got {text!r}")
+    parts = key.strip().split(".")
+    if any(not p for p in parts):
+        raise ConfigError("--set", f"bad key {key!r}")
+    try:
+        value = yaml.safe_load(raw) if raw.strip() else ""
+    except yaml.YAMLError:
+        value = raw
+    return parts, value
+
+
+def apply_override(data: dict[str, Any], parts: list[str], value: Any) -> None:
+    """Set a dotted key in raw scenario data, creating intermediate mappings as needed."""
+    node: Any = data
+    for k, part in enumerate(parts[:-1]):
+        nxt = node.get(part) if isinstance(node, dict) else None
+        if nxt is None:
+            nxt = {}
+            node[part] = nxt
+        elif not isinstance(nxt, dict):
+            raise ConfigError(".".join(parts[: k + 1]), "is not a mapping, cannot set a key inside it")
+        node = nxt
+    node[parts[-1]] = value
+
+
+def field_docs(cls: type) -> list[tuple[str, str, Any, str]]:
+    """(name, type, default, doc) per field, for the scenario reference in docs."""
+    rows = []
+    hints = typing.get_type_hints(cls)
+    for f in dataclasses.fields(cls):
+        default = f.default if f.default is not dataclasses.MISSING else (
+            f.default_factory() if f.default_factory is not dataclasses.MISSING else "required"
+        )
+        rows.append((f.name, _type_name(hints[f.name]), default, f.metadata.get("doc", "")))
+    return rows
+
+
+__all__ = [
+    "ConfigError",
+    "apply_override",
+    "build",
+    "field_docs",
+    "parse_override",
+    "to_dict",
+]

@@ -1,0 +1,181 @@
+"""A scenario: one YAML file validated into typed configs.
+
+A scenario has a ``network`` and either a ``traffic`` section (network-only what-if
+studies: a stand-in that produces a fresh policy vector and one tuple per agent every
+step) or a ``task`` plus a ``learner`` (the co-simulation trains). The learner and task
+configs are imported only when a scenario has them, so the network-only path never
+imports torch.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from channels.config import NetworkConfig
+from cosim.configload import ConfigError, apply_override, build, parse_override, to_dict
+
+
+@dataclass(frozen=True)
+class TrafficConfig:
+    """Network-only stand-in for learners: what each agent produces every step."""
+
+    policy_params: int = field(default=986, metadata={"doc": "values per policy vector", "ge": 0})
+    state_dim: int = field(default=6, metadata={"doc": "local state size (tuple = 2*state + action)", "ge": 0})
+    action_dim: int = field(default=2, metadata={"doc": "local action size", "ge": 0})
+    sources: tuple[int, ...] | None = field(
+        default=None, metadata={"doc": "agents that produce traffic (default: all)"}
+    )
+
+
+@dataclass(frozen=True)
+class AoiConfig:
+    """Age-of-Information bookkeeping."""
+
+    replay_window: int = field(
+        default=20000, metadata={"doc": "replay capacity behind Delta^i(n) (oldest sample age)", "ge": 1}
+    )
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """How a learning run is driven and evaluated (learner scenarios only)."""
+
+    eval_every: int = field(default=50, metadata={"doc": "evaluate every K epochs (0: never)", "ge": 0})
+    eval_episodes: int = field(default=5, metadata={"doc": "noise-free episodes per evaluation", "ge": 1})
+    checkpoint_every: int = field(
+        default=0, metadata={"doc": "write a resumable checkpoint every K epochs (0: never)", "ge": 0}
+    )
+    device: str = field(default="cpu", metadata={"doc": "torch device", "choices": ("cpu", "cuda")})
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """The whole run: one file, one seed."""
+
+    name: str = field(default="scenario", metadata={"doc": "label used in reports"})
+    seed: int = field(default=0, metadata={"doc": "root seed: same seed, same results", "ge": 0})
+    steps: int = field(default=37500, metadata={"doc": "environment steps", "ge": 1})
+    network: NetworkConfig = field(default_factory=NetworkConfig, metadata={"doc": "the network"})
+    traffic: TrafficConfig | None = field(default=None, metadata={"doc": "network-only stand-in"})
+    task: Any = field(default=None, metadata={"doc": "the Markov game (with learner)"})
+    learner: Any = field(default=None, metadata={"doc": "the learners (with task)"})
+    train: TrainConfig = field(default_factory=TrainConfig, metadata={"doc": "learning-run options"})
+    aoi: AoiConfig = field(default_factory=AoiConfig, metadata={"doc": "AoI bookkeeping"})
+    sweep: Any = field(default=None, metadata={"doc": "grid over dotted keys and seeds (cosim sweep)"})
+
+    @property
+    def learning(self) -> bool:
+        return self.learner is not None
+
+    @property
+    def n_agents(self) -> int:
+        return self.network.topology.n_agents
+
+    @property
+    def slots(self) -> int:
+        return self.steps * self.network.slots_per_step
+
+
+SECTIONS = {f.name for f in dataclasses.fields(Scenario)}
+
+
+def _build_task(data: Any) -> Any:
+    from cosim.tasks import TaskConfig
+
+    return build(TaskConfig, data, "task")
+
+
+def _build_learner(data: Any) -> Any:
+    from learners.config import LearnerConfig
+
+    return build(LearnerConfig, data, "learner")
+
+
+def _build_sweep(data: Any) -> Any:
+    from cosim.sweep import SweepConfig
+
+    return build(SweepConfig, data, "sweep")
+
+
+def scenario_from_dict(data: Any) -> Scenario:
+    """Validate raw scenario data; raise ``ConfigError`` naming the dotted field."""
+    if not isinstance(data, dict):
+        raise ConfigError("<root>", f"a scenario must be a mapping, got {type(data).__name__}")
+    unknown = sorted(set(data) - SECTIONS)
+    if unknown:
+        raise ConfigError(unknown[0], f"unknown key (known: {', '.join(sorted(SECTIONS))})")
+    plain = {k: v for k, v in data.items() if k not in ("task", "learner", "sweep")}
+    base = build(Scenario, plain)
+    task = _build_task(data["task"]) if data.get("task") is not None else None
+    learner = _build_learner(data["learner"]) if data.get("learner") is not None else None
+    sweep = _build_sweep(data["sweep"]) if data.get("sweep") is not None else None
+    if (task is None) != (learner is None):
+        missing = "learner" if learner is None else "task"
+        raise ConfigError(missing, "is required when the scenario has a " + ("task" if missing == "learner" else "learner"))
+    traffic = base.traffic
+    if learner is not None and traffic is not None:
+        raise ConfigError("traffic", "give either traffic (network only) or task + learner, not both")
+    if learner is None and traffic is None:
+        traffic = TrafficConfig()
+    n = base.network.topology.n_agents
+    if traffic is not None and traffic.sources is not None:
+        for k, s in enumerate(traffic.sources):
+            if not 0 <= s < n:
+                raise ConfigError(f"traffic.sources[{k}]", f"agent {s} does not exist (agents are 0..{n - 1})")
+    if task is not None:
+        task_n = getattr(task, "n_agents", None)
+        if task_n is not None and task_n != n:
+            raise ConfigError(
+                "network.topology.n_agents", f"is {n} but task.n_agents is {task_n}; they must agree"
+            )
+    return dataclasses.replace(base, traffic=traffic, task=task, learner=learner, sweep=sweep)
+
+
+def read_yaml(path: str | Path) -> dict[str, Any]:
+    p = Path(path)
+    if not p.exists():
+        raise ConfigError(str(p), "file not found")
+    if p.is_dir():
+        raise ConfigError(str(p), "is a directory, expected a scenario YAML file")
+    try:
+        data = yaml.safe_load(p.read_text())
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" (line {mark.line + 1})" if mark is not None else ""
+        raise ConfigError(str(p), f"not valid YAML{where}: {getattr(exc, 'problem', exc)}") from None
+    if data is None:
+        raise ConfigError(str(p), "the file is empty")
+    if not isinstance(data, dict):
+        raise ConfigError(str(p), "a scenario must be a mapping of sections")
+    return data
+
+
+def with_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
+    out = copy.deepcopy(data)
+    for text in overrides:
+        parts, value = parse_override(text)
+        apply_override(out, parts, value)
+    return out
+
+
+def load_scenario(path: str | Path, overrides: list[str] | None = None) -> Scenario:
+    """Read, override (``a.b=v``) and validate a scenario file."""
+    return scenario_from_dict(with_overrides(read_yaml(path), overrides or []))
+
+
+def scenario_to_dict(sc: Scenario) -> dict[str, Any]:
+    out = to_dict(sc)
+    for key in ("traffic", "task", "learner", "sweep"):
+        if out.get(key) is None:
+            out.pop(key, None)
+    return out
+
+
+def dump_scenario(sc: Scenario) -> str:
+    return yaml.safe_dump(scenario_to_dict(sc), sort_keys=False, default_flow_style=None)

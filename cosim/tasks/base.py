@@ -1,0 +1,166 @@
+"""The task interface: what the co-simulation loop needs from a Markov game.
+
+A task is stepped in lockstep by the co-simulation: every agent acts at every step. Local
+states and actions are plain numpy vectors in a fixed agent order, so learners can stack
+them on an agent axis. Actions always arrive in the learner's range [-1, 1]^act_dim (a tanh
+actor plus noise); each task maps them onto its own ranges, clipping first because
+exploration noise leaves that range.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any, ClassVar, NamedTuple, Protocol, runtime_checkable
+
+import numpy as np
+
+__all__ = [
+    "StepResult",
+    "Task",
+    "TaskConfig",
+    "TaskSpec",
+    "check_actions",
+    "param",
+]
+
+_BOUNDS = {
+    "ge": (lambda v, b: v >= b, ">="),
+    "gt": (lambda v, b: v > b, ">"),
+    "le": (lambda v, b: v <= b, "<="),
+    "lt": (lambda v, b: v < b, "<"),
+}
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    """Sizes the learners are built from."""
+
+    n_agents: int
+    """Number of agents D; every list below has one entry per agent, in agent order."""
+    obs_dims: tuple[int, ...]
+    """Length of each agent's local state vector."""
+    act_dims: tuple[int, ...]
+    """Length of each agent's action vector."""
+    horizon: int
+    """Steps per epoch (episode); `done` is True on the last one."""
+
+    def __post_init__(self) -> None:
+        if self.n_agents < 1:
+            raise ValueError(f"n_agents: must be >= 1, got {self.n_agents}")
+        for name in ("obs_dims", "act_dims"):
+            dims = getattr(self, name)
+            if len(dims) != self.n_agents:
+                raise ValueError(f"{name}: needs {self.n_agents} entries, got {len(dims)}")
+            if any(d < 1 for d in dims):
+                raise ValueError(f"{name}: every entry must be >= 1, got {dims}")
+        if self.horizon < 1:
+            raise ValueError(f"horizon: must be >= 1, got {self.horizon}")
+
+
+class StepResult(NamedTuple):
+    """What one lockstep step returns."""
+
+    next_states: list[np.ndarray]
+    """Local states after the step, float32, one per agent."""
+    rewards: np.ndarray
+    """Rewards earned by the step, shape [D], float64."""
+    done: bool
+    """True when the epoch/episode ended with this step; the caller then calls reset()."""
+
+
+@runtime_checkable
+class Task(Protocol):
+    """A Markov game stepped in lockstep by all agents."""
+
+    spec: TaskSpec
+
+    def reset(self, rng: np.random.Generator) -> list[np.ndarray]:
+        """Start an epoch; all randomness comes from `rng`. Returns the local states."""
+        ...
+
+    def step(self, actions: Sequence[np.ndarray]) -> StepResult:
+        """Apply one action per agent, each in [-1, 1]^act_dim."""
+        ...
+
+    def close(self) -> None:
+        """Release resources (e.g. an external env)."""
+        ...
+
+
+def param(default: Any, *, doc: str, **meta: Any) -> Any:
+    """A config field with an immutable default, its one-line doc and bounds/choices metadata.
+
+    Recognised metadata keys: "ge", "gt", "le", "lt" (numeric bounds) and "choices" (allowed
+    strings; for a tuple[str, ...] field, allowed elements).
+    """
+    unknown = set(meta) - set(_BOUNDS) - {"choices"}
+    if unknown:
+        raise TypeError(f"param: unknown metadata keys {sorted(unknown)}")
+    return field(default=default, metadata={"doc": doc, **meta})
+
+
+def _check_metadata(cfg: object) -> None:
+    """Enforce the bounds/choices declared in field metadata (also for configs built in code)."""
+    for f in dataclasses.fields(cfg):  # type: ignore[arg-type]
+        value = getattr(cfg, f.name)
+        if value is None:
+            continue
+        choices = f.metadata.get("choices")
+        if choices is not None:
+            items = value if isinstance(value, tuple) else (value,)
+            bad = [v for v in items if v not in choices]
+            if bad:
+                raise ValueError(f"{f.name}: {bad[0]!r} is not one of {tuple(choices)}")
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            continue
+        for key, (ok, symbol) in _BOUNDS.items():
+            if key in f.metadata and not ok(value, f.metadata[key]):
+                raise ValueError(f"{f.name}: must be {symbol} {f.metadata[key]}, got {value}")
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    """Base of all task configs; subclasses set KIND and register themselves.
+
+    `TaskConfig.registry[kind]` is the config class for a YAML `kind:` key. Subclasses are
+    frozen dataclasses whose `__post_init__` calls `super().__post_init__()` first.
+    """
+
+    KIND: ClassVar[str] = ""
+    registry: ClassVar[dict[str, type[TaskConfig]]] = {}
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        kind = cls.__dict__.get("KIND")
+        if not kind:
+            return
+        previous = TaskConfig.registry.get(kind)
+        same = previous is not None and (previous.__module__, previous.__qualname__) == (
+            cls.__module__, cls.__qualname__)  # a module reload re-registers the same class
+        if previous is not None and not same:
+            raise TypeError(f"KIND: {kind!r} already registered by {previous.__qualname__}")
+        TaskConfig.registry[kind] = cls
+
+    def __post_init__(self) -> None:
+        _check_metadata(self)
+
+    def build(self) -> Task:
+        """Construct the task this config describes."""
+        raise NotImplementedError(f"{type(self).__name__} does not build a task")
+
+
+def check_actions(actions: Sequence[np.ndarray], act_dims: tuple[int, ...]) -> list[np.ndarray]:
+    """Validate one action per agent and clip each to [-1, 1]; returns float64 copies."""
+    if len(actions) != len(act_dims):
+        raise ValueError(f"actions: expected {len(act_dims)} actions, got {len(actions)}")
+    out = []
+    for i, (a, dim) in enumerate(zip(actions, act_dims, strict=True)):
+        arr = np.asarray(a, dtype=np.float64).reshape(-1)
+        if arr.shape != (dim,):
+            raise ValueError(f"actions[{i}]: expected {dim} numbers, got shape {np.shape(a)}")
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"actions[{i}]: contains non-finite values {arr}")
+        out.append(np.clip(arr, -1.0, 1.0))
+    return out
