@@ -15,44 +15,41 @@ Kinds:
 
 from __future__ import annotations
 
+import heapq
 from collections import deque
 
-from channels.intervals import IntervalSet, Run
+from channels.intervals import Run
 
 AOI_KINDS = ("policy", "data", "global", "replay")
 POLICY_AGE, DATA_AGE, GLOBAL_AGE, REPLAY_AGE = range(4)
 
 
 class AoiLog:
-    """Columnar change records, appended by the network as deliveries happen."""
+    """Change records ``(step, receiver, origin, kind, ref)``, appended as deliveries happen."""
 
-    __slots__ = ("kind", "origin", "receiver", "ref", "step")
+    __slots__ = ("rows",)
+    COLUMNS = ("step", "receiver", "origin", "kind", "ref")
 
     def __init__(self) -> None:
-        self.step: list[int] = []
-        self.receiver: list[int] = []
-        self.origin: list[int] = []
-        self.kind: list[int] = []
-        self.ref: list[int] = []
+        self.rows: list[tuple[int, int, int, int, int]] = []
 
     def add(self, step: int, receiver: int, origin: int, kind: int, ref: int) -> None:
-        self.step.append(step)
-        self.receiver.append(receiver)
-        self.origin.append(origin)
-        self.kind.append(kind)
-        self.ref.append(ref)
+        self.rows.append((step, receiver, origin, kind, ref))
 
     def __len__(self) -> int:
-        return len(self.step)
+        return len(self.rows)
 
-    def to_state(self) -> dict[str, list[int]]:
-        return {k: list(getattr(self, k)) for k in self.__slots__}
+    def columns(self) -> dict[str, list[int]]:
+        cols = list(zip(*self.rows, strict=True)) if self.rows else [()] * 5
+        return {c: list(v) for c, v in zip(self.COLUMNS, cols, strict=True)}
+
+    def to_state(self) -> list[list[int]]:
+        return [list(r) for r in self.rows]
 
     @classmethod
-    def from_state(cls, state: dict[str, list[int]]) -> AoiLog:
+    def from_state(cls, state: list[list[int]]) -> AoiLog:
         out = cls()
-        for k in cls.__slots__:
-            setattr(out, k, list(state[k]))
+        out.rows = [tuple(r) for r in state]  # type: ignore[misc]
         return out
 
 
@@ -61,27 +58,30 @@ class ReplayWindow:
 
     Tuples enter in arrival order (runs of steps) and the oldest arrivals leave first, as
     in the learners' ring buffers; ``oldest()`` gives the step of the oldest sample, so
-    Delta^i(n) = n - oldest().
+    Delta^i(n) = n - oldest(). The minimum is kept in a heap with lazy deletion, so a
+    push costs O(log runs) however full the window is.
     """
 
-    __slots__ = ("capacity", "contents", "fifo", "size")
+    __slots__ = ("_heap", "_next_id", "capacity", "fifo", "size")
 
     def __init__(self, capacity: int) -> None:
         self.capacity = capacity
-        self.fifo: deque[list[int]] = deque()
-        self.contents = IntervalSet()
+        self.fifo: deque[list[int]] = deque()  # [start, end, id]
+        self._heap: list[tuple[int, int]] = []  # (start, id), maybe stale
+        self._next_id = 0
         self.size = 0
 
     def push(self, runs: list[Run]) -> None:
         for a, b in runs:
-            self.fifo.append([a, b])
-            self.contents.add(a, b)
+            rid = self._next_id
+            self._next_id += 1
+            self.fifo.append([a, b, rid])
+            heapq.heappush(self._heap, (a, rid))
             self.size += b - a
         excess = self.size - self.capacity
         while excess > 0:
             run = self.fifo[0]
             take = min(excess, run[1] - run[0])
-            self.contents.remove(run[0], run[0] + take)
             run[0] += take
             self.size -= take
             excess -= take
@@ -89,13 +89,25 @@ class ReplayWindow:
                 self.fifo.popleft()
 
     def oldest(self) -> int | None:
-        return self.contents.min()
+        if not self.fifo:
+            return None
+        heap = self._heap
+        first_id = self.fifo[0][2]
+        while True:
+            a, rid = heap[0]
+            if rid < first_id:  # that run left the window
+                heapq.heappop(heap)
+                continue
+            if rid == first_id and self.fifo[0][0] != a:  # partly evicted: re-key
+                heapq.heapreplace(heap, (self.fifo[0][0], rid))
+                continue
+            return a
 
     def to_state(self) -> dict[str, object]:
-        return {"capacity": self.capacity, "fifo": [list(r) for r in self.fifo]}
+        return {"capacity": self.capacity, "fifo": [[r[0], r[1]] for r in self.fifo]}
 
     @classmethod
     def from_state(cls, state: dict[str, object]) -> ReplayWindow:
         out = cls(int(state["capacity"]))  # type: ignore[arg-type]
-        out.push([tuple(r) for r in state["fifo"]])  # type: ignore[union-attr, misc]
+        out.push([(int(r[0]), int(r[1])) for r in state["fifo"]])  # type: ignore[union-attr]
         return out

@@ -65,6 +65,13 @@ class IntervalSet:
         if b <= a:
             return []
         starts, ends = self._a, self._b
+        if not starts or a > ends[-1]:  # fast path: a new top run
+            starts.append(a)
+            ends.append(b)
+            return [(a, b)]
+        if a == ends[-1]:  # fast path: extends the top run
+            ends[-1] = b
+            return [(a, b)]
         lo = bisect_left(ends, a)  # first run that ends at or after a (may touch)
         hi = bisect_right(starts, b)  # runs starting at or before b (may touch)
         new: list[Run] = []

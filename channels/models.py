@@ -10,7 +10,7 @@ Each model answers two questions for the network:
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 
 import numpy as np
 
@@ -80,11 +80,8 @@ class ChannelModel:
 
     def hear(
         self, slot: int, txs: Sequence[Transmission], nbrs: Sequence[Sequence[int]]
-    ) -> Iterator[tuple[int, int, Packet]]:
-        for sender, pkts in txs:
-            for r in nbrs[sender]:
-                for pkt in pkts:
-                    yield sender, r, pkt
+    ) -> Iterable[tuple[int, int, Packet]]:
+        return [(sender, r, pkt) for sender, pkts in txs for r in nbrs[sender] for pkt in pkts]
 
     def to_state(self) -> dict[str, object]:
         return {}

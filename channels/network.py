@@ -8,11 +8,13 @@ Time: SimPy time is ``4 * slot + phase`` with the phases of one slot in this ord
 * ``TRAIN`` (3): at the last slot of a step the learners take their training step.
 
 A node costs one event per access opportunity (the gap to the next one is drawn
-directly), and a slot costs one resolution event only if something was sent in it.
+directly); a slot in which something was sent is resolved, in slot order, by the next
+event that reads the network (see ``Network.flush``).
 """
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -37,10 +39,14 @@ class DeliveryLog:
     COLUMNS = ("slot", "receiver", "origin", "sender", "kind", "seq", "fragment", "count", "hops", "bits", "new")
 
     def __init__(self) -> None:
-        self.cols: dict[str, list[int]] = {c: [] for c in self.COLUMNS}
+        self.rows: list[tuple[int, ...]] = []
 
     def __len__(self) -> int:
-        return len(self.cols["slot"])
+        return len(self.rows)
+
+    def columns(self) -> dict[str, np.ndarray]:
+        arr = np.asarray(self.rows, dtype=np.int64).reshape(len(self.rows), len(self.COLUMNS))
+        return {c: arr[:, k] for k, c in enumerate(self.COLUMNS)}
 
 
 def relay_sources(nbrs: Sequence[Sequence[int]], prune: bool) -> list[frozenset[int]]:
@@ -117,7 +123,8 @@ class Network:
         self.on_policy = on_policy
         self.on_tuples = on_tuples
         self.policy_payload = policy_payload
-        self.pending: dict[int, list[Transmission]] = {}
+        self.pending: deque[tuple[int, list[Transmission]]] = deque()
+        self.due: deque[tuple[int, list[tuple[int, int, Packet]]]] = deque()
         self.budget = self.channel.budget
         self.sent_packets = 0
         self.sent_bits = 0
@@ -144,43 +151,62 @@ class Network:
         k = self.k
         budget = self.budget
         pending = self.pending
+        payload = self.policy_payload
         while True:
             t = self.next_access[i]
             if t >= self.end_slot:
                 return
             yield env.timeout(PHASES * t + SEND - env.now)
+            if pending and pending[0][0] < t:
+                self.flush(t)
             if not (self._has_outages and self._down(i, t)):
-                pkts = node.select(t // k, budget, self.policy_payload)
+                pkts = node.select(t // k, budget, payload)
                 if pkts:
-                    txs = pending.get(t)
-                    if txs is None:
-                        txs = pending[t] = []
-                        env.timeout(1).callbacks.append(lambda _ev, t=t: self._resolve(t))
-                    txs.append((i, pkts))
+                    if pending and pending[-1][0] == t:
+                        pending[-1][1].append((i, pkts))
+                    else:
+                        pending.append((t, [(i, pkts)]))
             self.next_access[i] = t + gap(i)
+
+    def flush(self, before_slot: int) -> None:
+        """Resolve and deliver everything sent in slots before ``before_slot``.
+
+        Deliveries happen at the end of their slot, and nothing reads a node's state
+        between the end of a slot and the next SEND or TRAIN phase; so instead of one
+        SimPy event per slot, the slot is resolved by whatever reads next (a node's
+        next access, a training step, the end of the run), in slot order.
+        """
+        pending, due = self.pending, self.due
+        delay = self.cfg.delay_slots
+        while pending and pending[0][0] < before_slot:
+            slot, txs = pending.popleft()
+            heard = self._resolve(slot, txs)
+            if delay:
+                due.append((slot + delay, heard))
+            else:
+                self._deliver(slot, heard)
+        while due and due[0][0] < before_slot:
+            slot, heard = due.popleft()
+            self._deliver(slot, heard)
 
     def _down(self, node: int, slot: int) -> bool:
         return any(a <= slot < b for a, b in self._node_down[node])
 
-    def _resolve(self, slot: int) -> None:
-        txs = self.pending.pop(slot)
-        txs.sort(key=lambda tx: tx[0])
+    def _resolve(self, slot: int, txs: list[Transmission]) -> list[tuple[int, int, Packet]]:
+        if len(txs) > 1:
+            txs.sort(key=lambda tx: tx[0])
         for _, pkts in txs:
             self.sent_packets += len(pkts)
-            self.sent_bits += sum(p.bits for p in pkts)
-        heard = list(self.channel.hear(slot, txs, self.nbrs))
+            for p in pkts:
+                self.sent_bits += p.bits
+        heard = self.channel.hear(slot, txs, self.nbrs)
+        if not isinstance(heard, list):
+            heard = list(heard)
         if self._has_outages:
             heard = [h for h in heard if not self._lost_to_outage(h[0], h[1], slot)]
         if self.channel.acks:
             self._schedule_retransmissions(txs, heard)
-        delay = self.cfg.delay_slots
-        if delay:
-            at = slot + delay
-            self.env.timeout(PHASES * delay).callbacks.append(
-                lambda _ev, heard=heard, at=at: self._deliver(at, heard)
-            )
-        else:
-            self._deliver(slot, heard)
+        return heard
 
     def _lost_to_outage(self, sender: int, receiver: int, slot: int) -> bool:
         if self._down(receiver, slot):
@@ -206,27 +232,19 @@ class Network:
         step = slot // self.k
         nodes = self.nodes
         on_policy, on_tuples = self.on_policy, self.on_tuples
-        record = self.cfg.record_deliveries
-        cols = self.deliveries.cols
+        rows = self.deliveries.rows if self.cfg.record_deliveries else None
         for sender, r, pkt in heard:
             new = nodes[r].receive(pkt, sender, step, on_policy, on_tuples)
-            if record:
-                cols["slot"].append(slot)
-                cols["receiver"].append(r)
-                cols["origin"].append(pkt.origin)
-                cols["sender"].append(sender)
-                cols["kind"].append(pkt.kind)
-                cols["seq"].append(pkt.seq)
-                cols["fragment"].append(pkt.frag)
-                cols["count"].append(pkt.count)
-                cols["hops"].append(pkt.hops)
-                cols["bits"].append(pkt.bits)
-                cols["new"].append(new)
+            if rows is not None:
+                rows.append(
+                    (slot, r, pkt.origin, sender, pkt.kind, pkt.seq, pkt.frag, pkt.count, pkt.hops, pkt.bits, new)
+                )
 
     # ------------------------------------------------------------------ driving
     def run_slots(self, end_slot: int) -> None:
         """Advance the kernel to the end of slot ``end_slot - 1`` (network-only runs)."""
         self.env.run(until=PHASES * end_slot)
+        self.flush(end_slot)
 
     def availability(self, steps: int) -> list[float]:
         """Fraction of steps whose global tuple is complete at each agent."""

@@ -116,15 +116,7 @@ class Node:
         return self.pol_unit is not None or self._own_policy_ready(step) or bool(self.relay_pol)
 
     def _data_ready(self, step: int) -> bool:
-        if self.own_queue:
-            return True
-        lo = step - self.relay_max_age
-        for j, pending in list(self.relay_data.items()):
-            pending.discard_below(lo)
-            if pending:
-                return True
-            del self.relay_data[j]
-        return False
+        return bool(self.own_queue) or (self.flooding and self._pick_relay_data(step) is not None)
 
     def _prefer_relay(self, own_count: int, relay_count: int) -> bool:
         return relay_count < self.relay_share * (own_count + relay_count + 1)
@@ -264,11 +256,10 @@ class Node:
 
     def _data_packet(self, step: int, room: float, limit: int) -> Packet | str | None:
         own_ok = bool(self.own_queue)
-        relay_ok = self.flooding and self._relay_data_ready(step)
-        if not own_ok and not relay_ok:
+        origin = self._pick_relay_data(step) if self.flooding and self.relay_data else None
+        if origin is None and not own_ok:
             return None
-        if relay_ok and (not own_ok or self._prefer_relay(self.counts[2], self.counts[3])):
-            origin = self._pick_relay_data_origin()
+        if origin is not None and (not own_ok or self._prefer_relay(self.counts[2], self.counts[3])):
             pending = self.relay_data[origin]
             hops = self.relay_hops.get(origin, 1) + 1
             newest = self.relay_freshest
@@ -291,21 +282,31 @@ class Node:
             self.counts[2] += b - a
         return Packet(DATA, origin, a, 0, b - a, self.header + (b - a) * tb, hops)
 
-    def _relay_data_ready(self, step: int) -> bool:
-        if not self.relay_data:
-            return False
+    def _pick_relay_data(self, step: int) -> int | None:
+        """The origin whose relayed tuples go next (stale ones are dropped on the way)."""
+        rd = self.relay_data
         lo = step - self.relay_max_age
-        for j in list(self.relay_data):
-            pending = self.relay_data[j]
+        while rd:
+            best, key = -1, 0
+            if self.relay_freshest:
+                for j, pending in rd.items():
+                    top = pending._b[-1]
+                    if best < 0 or top > key:
+                        best, key = j, top
+                if key <= lo:  # the freshest is stale, so all are
+                    rd.clear()
+                    return None
+            else:
+                for j, pending in rd.items():
+                    bottom = pending._a[0]
+                    if best < 0 or bottom < key:
+                        best, key = j, bottom
+            pending = rd[best]
             pending.discard_below(lo)
-            if not pending:
-                del self.relay_data[j]
-        return bool(self.relay_data)
-
-    def _pick_relay_data_origin(self) -> int:
-        if self.relay_freshest:
-            return max(self.relay_data, key=lambda j: (self.relay_data[j].max(), -j))
-        return min(self.relay_data, key=lambda j: (self.relay_data[j].min(), j))
+            if pending:
+                return best
+            del rd[best]
+        return None
 
     # ------------------------------------------------------------------ receiving
     def receive(
@@ -370,16 +371,21 @@ class Node:
             self.data_max[j] = newest
             self.log.add(step, self.id, j, DATA_AGE, newest)
         complete = new
-        for k in range(self.n):
-            if k != j and k != self.id and complete:
+        if self.n > 2:
+            for k in range(self.n):
+                if k == j or k == self.id:
+                    continue
                 other = self.data_have[k]
                 complete = [r for a2, b2 in complete for r in other.intersect_run(a2, b2)]
+                if not complete:
+                    break
         if complete:
             self._complete(complete, step, on_tuples)
         return True
 
     def _complete(self, runs: list[Run], step: int, on_tuples: TupleHook | None) -> None:
-        self.n_complete += sum(b - a for a, b in runs)
+        for a, b in runs:
+            self.n_complete += b - a
         top = runs[-1][1] - 1
         if top > self.global_max:
             self.global_max = top

@@ -21,13 +21,14 @@ SERIES = ["receiver", "origin", "kind"]
 
 def aoi_frame(log: AoiLog) -> pd.DataFrame:
     """The network's change records as a tidy DataFrame (``kind`` as a category)."""
+    c = log.columns()
     df = pd.DataFrame(
         {
-            "step": np.asarray(log.step, dtype=np.int64),
-            "receiver": np.asarray(log.receiver, dtype=np.int32),
-            "origin": np.asarray(log.origin, dtype=np.int32),
-            "kind": pd.Categorical.from_codes(np.asarray(log.kind, dtype=np.int8), list(AOI_KINDS)),
-            "ref": np.asarray(log.ref, dtype=np.int64),
+            "step": np.asarray(c["step"], dtype=np.int64),
+            "receiver": np.asarray(c["receiver"], dtype=np.int32),
+            "origin": np.asarray(c["origin"], dtype=np.int32),
+            "kind": pd.Categorical.from_codes(np.asarray(c["kind"], dtype=np.int8), list(AOI_KINDS)),
+            "ref": np.asarray(c["ref"], dtype=np.int64),
         }
     )
     return _dedupe_steps(df)

@@ -77,7 +77,7 @@ def run_traffic(sc: Scenario, *, progress: bool | None = None) -> RunResult:
 
 
 def deliveries_frame(log: DeliveryLog) -> pd.DataFrame:
-    c = log.cols
+    c = log.columns()
     return pd.DataFrame(
         {
             "slot": np.asarray(c["slot"], dtype=np.int64),

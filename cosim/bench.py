@@ -1,0 +1,82 @@
+"""Speed benchmarks: figures printed as JSON lines, never asserted in unit tests."""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+from cosim.netrun import build_traffic_network
+from cosim.scenario import scenario_from_dict
+
+
+def _paper_2agent(steps: int) -> dict[str, Any]:
+    return {
+        "name": "paper-2agent-e4",
+        "steps": steps,
+        "network": {
+            "topology": {"kind": "full", "n_agents": 2},
+            "channel": {"kind": "bernoulli", "p": math.exp(-4), "bits_per_slot": 15000},
+            "routing": {"kind": "flooding"},
+            "schedule": {"kind": "alternate", "tuples_per_batch": 33},
+        },
+        "traffic": {"policy_params": 986, "state_dim": 6, "action_dim": 2},
+    }
+
+
+def _grid64(steps: int) -> dict[str, Any]:
+    return {
+        "name": "grid8x8-flooding-e1",
+        "steps": steps,
+        "network": {
+            "topology": {"kind": "grid", "n_agents": 64, "rows": 8, "cols": 8},
+            "channel": {"kind": "bernoulli", "p": math.exp(-1), "bits_per_slot": 15000},
+            "routing": {"kind": "flooding"},
+            "schedule": {"kind": "alternate", "tuples_per_batch": 33},
+        },
+        "traffic": {"policy_params": 986, "state_dim": 6, "action_dim": 2},
+    }
+
+
+CASES = {
+    "paper-2agent-e4": (_paper_2agent, 1_000_000, 5.0e6),
+    "grid8x8-flooding-e1": (_grid64, 2_000, 0.5e6),
+}
+
+
+def time_case(data: dict[str, Any], repeats: int = 3) -> dict[str, Any]:
+    sc = scenario_from_dict(data)
+    best = math.inf
+    for _ in range(repeats):
+        net = build_traffic_network(sc)
+        t0 = time.perf_counter()
+        net.run_slots(sc.slots)
+        best = min(best, time.perf_counter() - t0)
+    agent_slots = sc.slots * sc.n_agents
+    return {
+        "case": sc.name,
+        "agents": sc.n_agents,
+        "slots": sc.slots,
+        "wall_s": round(best, 4),
+        "agent_slots_per_s": round(agent_slots / best),
+        "packets": net.sent_packets,
+        "receptions": len(net.deliveries),
+    }
+
+
+def bench_network(quick: bool = False) -> list[dict[str, Any]]:
+    """One line per case, with the issue's target beside the measured figure."""
+    lines = []
+    for make, steps, target in CASES.values():
+        n = steps // 10 if quick else steps
+        line = time_case(make(n), repeats=1 if quick else 3)
+        line["target_agent_slots_per_s"] = target
+        line["ratio_to_target"] = round(line["agent_slots_per_s"] / target, 3)
+        lines.append(line)
+    return lines
+
+
+def bench_train(steps: int = 200) -> dict[str, Any]:
+    from learners.bench import train_bench
+
+    return train_bench(steps=steps)
