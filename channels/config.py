@@ -143,7 +143,11 @@ class RoutingConfig:
 
     kind: str = field(default="flooding", metadata=_doc("forwarding protocol", choices=("flooding", "none")))
     relay_order: str = field(
-        default="freshest", metadata=_doc("which relayed item goes first", choices=("freshest", "fifo"))
+        default="freshest",
+        metadata=_doc(
+            "which origin's relayed item goes first: newest item, earliest arrival, or origins in turn",
+            choices=("freshest", "fifo", "round_robin"),
+        ),
     )
     relay_share: float = field(
         default=0.5,

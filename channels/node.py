@@ -55,6 +55,7 @@ class Node:
         self.header = sizes[nid].header
         own = sizes[nid]
         self.frag_bits = own.fragment_bits()
+        self.frag_bits_of = [s.fragment_bits() for s in sizes]
         self.nfrag = len(self.frag_bits)
         self.source = source
         self.has_tuples = source and own.tuple_values > 0
@@ -66,6 +67,7 @@ class Node:
         self.queue_cap = schedule.tuple_queue
         # routing
         self.flooding = routing.kind == "flooding"
+        self.relay_order = routing.relay_order
         self.relay_freshest = routing.relay_order == "freshest"
         self.relay_share = routing.relay_share
         self.relay_from = relay_from
@@ -79,7 +81,10 @@ class Node:
         self.own_queue = IntervalSet()
         self.own_upto = 0
         # relay buffers
-        self.relay_pol: dict[int, list[Any]] = {}
+        self.relay_pol: dict[int, list[Any]] = {}  # origin -> [version, snapshot, arrival, hops]
+        self.relay_tx: list[Any] | None = None  # [origin, version, next fragment, snapshot, hops]
+        self.last_relayed = nid
+        self.last_relayed_data = nid
         self.relay_data: dict[int, IntervalSet] = {}
         self.relay_hops: dict[int, int] = {}
         self.arrivals = 0
@@ -205,15 +210,16 @@ class Node:
         self, step: int, room: float, payload: Callable[[int], Any] | None
     ) -> tuple[Packet, bool] | str | None:
         unit = self.pol_unit
-        if unit is not None and unit >= 0 and unit not in self.relay_pol:
-            unit = None  # the relayed version was superseded and dropped
         if unit is None:
             own_ok = self._own_policy_ready(step)
             relay_ok = bool(self.relay_pol)
             if not own_ok and not relay_ok:
                 return None
             if relay_ok and (not own_ok or self._prefer_relay(self.counts[0], self.counts[1])):
-                unit = self._pick_relay_origin()
+                unit = self._pick(self.relay_pol, lambda e: e[0], lambda e: e[2])
+                v, snap, _arrival, hops = self.relay_pol.pop(unit)
+                self.relay_tx = [unit, v, 0, snap, hops + 1]
+                self.last_relayed = unit
                 self.counts[1] += 1
             else:
                 unit = -1
@@ -238,21 +244,29 @@ class Node:
                 self.pol_unit = None
                 return pkt, True
             return pkt, False
-        entry = self.relay_pol[unit]
-        pending: list[Packet] = entry[1]
-        if pending[0].bits > room:
+        j, v, f, snap, hops = self.relay_tx  # type: ignore[misc]
+        frags = self.frag_bits_of[j]
+        bits = frags[f]
+        if bits > room:
             return _FULL
-        pkt = pending.pop(0).relayed()
-        if not pending:
-            del self.relay_pol[unit]
+        pkt = Packet(POLICY, j, v, f, len(frags), bits, hops, snap)
+        if f + 1 == len(frags):
+            self.relay_tx = None
             self.pol_unit = None
             return pkt, True
+        self.relay_tx[2] = f + 1  # type: ignore[index]
         return pkt, False
 
-    def _pick_relay_origin(self) -> int:
-        if self.relay_freshest:
-            return max(self.relay_pol, key=lambda j: (self.relay_pol[j][0], -j))
-        return min(self.relay_pol, key=lambda j: self.relay_pol[j][2])
+    def _pick(
+        self, pending: dict[int, Any], fresh: Callable[[Any], int], arrival: Callable[[Any], int]
+    ) -> int:
+        """Which origin's relayed item goes next, by the routing's ``relay_order``."""
+        if self.relay_order == "freshest":
+            return max(pending, key=lambda j: (fresh(pending[j]), -j))
+        if self.relay_order == "fifo":
+            return min(pending, key=lambda j: (arrival(pending[j]), j))
+        last = self.last_relayed
+        return min(pending, key=lambda j: ((j - last - 1) % self.n, j))
 
     def _data_packet(self, step: int, room: float, limit: int) -> Packet | str | None:
         own_ok = bool(self.own_queue)
@@ -262,7 +276,7 @@ class Node:
         if origin is not None and (not own_ok or self._prefer_relay(self.counts[2], self.counts[3])):
             pending = self.relay_data[origin]
             hops = self.relay_hops.get(origin, 1) + 1
-            newest = self.relay_freshest
+            newest = self.relay_order != "fifo"
             relay = True
         else:
             origin, pending, hops, newest, relay = self.id, self.own_queue, 1, self.newest_first, False
@@ -276,6 +290,7 @@ class Node:
         a, b = run
         if relay:
             self.counts[3] += b - a
+            self.last_relayed_data = origin
             if not pending:
                 del self.relay_data[origin]
         else:
@@ -296,11 +311,14 @@ class Node:
                 if key <= lo:  # the freshest is stale, so all are
                     rd.clear()
                     return None
-            else:
+            elif self.relay_order == "fifo":
                 for j, pending in rd.items():
                     bottom = pending._a[0]
                     if best < 0 or bottom < key:
                         best, key = j, bottom
+            else:
+                last, n = self.last_relayed_data, self.n
+                best = min(rd, key=lambda j: ((j - last - 1) % n, j))
             pending = rd[best]
             pending.discard_below(lo)
             if pending:
@@ -336,16 +354,12 @@ class Node:
             if part[1] & bit:
                 return False
             part[1] |= bit
-            if relay:
-                entry = self.relay_pol.get(j)
-                if entry is None or v > entry[0]:
-                    self.arrivals += 1
-                    self.relay_pol[j] = [v, [pkt], self.arrivals]
-                elif v == entry[0]:
-                    entry[1].append(pkt)
             if part[1] == (1 << pkt.count) - 1:
                 del self.pol_partial[j]
                 self.pol_have[j] = v
+                if relay:  # store-and-forward the complete version, freshest replaces older
+                    self.arrivals += 1
+                    self.relay_pol[j] = [v, pkt.payload, self.arrivals, pkt.hops]
                 self.log.add(step, self.id, j, POLICY_AGE, v)
                 if on_policy is not None:
                     on_policy(self.id, j, v, pkt.payload, step)

@@ -51,7 +51,6 @@ class TrainConfig:
     checkpoint_every: int = field(
         default=0, metadata={"doc": "write a resumable checkpoint every K epochs (0: never)", "ge": 0}
     )
-    device: str = field(default="cpu", metadata={"doc": "torch device", "choices": ("cpu", "cuda")})
 
 
 @dataclass(frozen=True)

@@ -192,6 +192,17 @@ class SpreadTask:
         self._done = False
         return self._observe()
 
+    def state_dict(self) -> dict[str, list[list[float]] | None]:
+        """What survives an epoch boundary (agents persist with ``reset_agents: false``)."""
+        if self._agents is None:
+            return {"agents": None, "headings": None}
+        return {"agents": self._agents.tolist(), "headings": self._headings.tolist()}
+
+    def load_state_dict(self, state: dict[str, list[list[float]] | None]) -> None:
+        if state["agents"] is not None:
+            self._agents = np.asarray(state["agents"], dtype=np.float64)
+            self._headings = np.asarray(state["headings"], dtype=np.float64)
+
     def set_state(self, agents: np.ndarray, landmarks: np.ndarray,
                   headings: np.ndarray | None = None) -> list[np.ndarray]:
         """Place agents, landmarks and (angles in rad, [D]) headings by hand; keeps the step count.

@@ -1,0 +1,338 @@
+"""The co-simulation: task, learners and network stepped in lockstep by one SimPy kernel.
+
+Order within step n (SimPy time ``4 * slot + phase``, see ``channels.network``):
+
+1. ACT (first slot of the step): at an epoch start the task resets; every agent acts on
+   its local state with its own current policy plus exploration; the task steps; each
+   agent's local tuple (s^i_n, a^i_n, s^i_{n+1}) and its own reward are kept locally and
+   become available to its network node, as does its current policy (version n).
+2. SEND / DELIVER (every slot of the step): nodes with channel access send; deliveries
+   reach the receivers at the end of the slot. A completed newer policy version replaces
+   the receiver's local copy; completed global tuples enter the receiver's replay.
+3. TRAIN (last slot of the step): every learner takes its training step n.
+
+Everything an agent knows of the others arrives through the simulated network, so each
+age the learners see is one the network produced.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import simpy
+
+from channels import ACT, PHASES, TRAIN, ItemSizes, Network
+from channels.intervals import Run
+from cosim.analytics import aoi_frame
+from cosim.configload import ConfigError
+from cosim.netrun import RunResult, deliveries_frame, network_summary, seeds
+from cosim.outputs import write_json, write_parquet, write_text
+from cosim.progress import Progress
+from cosim.scenario import Scenario, dump_scenario
+
+
+class TupleStore:
+    """Each agent's own recent local tuples and rewards, indexed by step (a ring).
+
+    The network carries step numbers; the content is immutable once produced, so a
+    receiver assembling global tuple m reads the origins' entries for m from here. The
+    ring is longer than any tuple can stay in flight (the network drops older ones).
+    """
+
+    def __init__(self, obs_dims: tuple[int, ...], act_dims: tuple[int, ...], horizon: int) -> None:
+        self.h = horizon
+        self.s = [np.zeros((horizon, d), np.float32) for d in obs_dims]
+        self.a = [np.zeros((horizon, d), np.float32) for d in act_dims]
+        self.s2 = [np.zeros((horizon, d), np.float32) for d in obs_dims]
+        self.r = np.zeros((horizon, len(obs_dims)), np.float32)
+
+    def put(self, step: int, s: list[np.ndarray], a: list[np.ndarray], s2: list[np.ndarray], r: np.ndarray) -> None:
+        k = step % self.h
+        for i in range(len(s)):
+            self.s[i][k] = s[i]
+            self.a[i][k] = a[i]
+            self.s2[i][k] = s2[i]
+        self.r[k] = r
+
+    def global_batch(self, receiver: int, runs: list[Run]) -> tuple[np.ndarray, ...]:
+        steps = np.concatenate([np.arange(a, b) for a, b in runs]) % self.h
+        s = np.concatenate([x[steps] for x in self.s], axis=1)
+        a = np.concatenate([x[steps] for x in self.a], axis=1)
+        s2 = np.concatenate([x[steps] for x in self.s2], axis=1)
+        return s, a, self.r[steps, receiver].copy(), s2
+
+
+@dataclass
+class EpochStats:
+    """Accumulates one epoch's rewards and training metrics."""
+
+    rewards: list[np.ndarray] = field(default_factory=list)
+    metrics: dict[str, list[float]] = field(default_factory=dict)
+
+    def add_metrics(self, m: dict[str, float]) -> None:
+        for k, v in m.items():
+            self.metrics.setdefault(k, []).append(float(v))
+
+
+class Lockstep:
+    """One learning run: build everything from a scenario, then ``run()``."""
+
+    def __init__(self, sc: Scenario, *, start_step: int = 0) -> None:
+        from cosim.tasks import build_task
+        from learners import build_learners
+
+        self.sc = sc
+        ss = seeds(sc.seed)
+        self.task = build_task(sc.task)
+        self.eval_task = build_task(sc.task)
+        spec = self.task.spec
+        if spec.n_agents != sc.n_agents:
+            raise ConfigError(
+                "network.topology.n_agents", f"is {sc.n_agents} but the task has {spec.n_agents} agents"
+            )
+        self.spec = spec
+        self.task_rng = np.random.default_rng(ss["task"])
+        self.eval_rng = np.random.default_rng(ss["extra"])
+        learner_seed = int(ss["learner"].generate_state(1)[0])
+        self.learners = build_learners(sc.learner, spec.obs_dims, spec.act_dims, learner_seed)
+        enc = sc.network.encoding
+        budget = sc.network.channel.budget_bits
+        sizes = [
+            ItemSizes(self.learners.n_policy_params(i), 2 * spec.obs_dims[i] + spec.act_dims[i], enc, budget)
+            for i in range(spec.n_agents)
+        ]
+        self.env = simpy.Environment(initial_time=PHASES * start_step * sc.network.slots_per_step)
+        replay_cap = int(getattr(sc.learner, "replay_capacity", sc.aoi.replay_window))
+        try:
+            self.net = Network(
+                sc.network,
+                sizes,
+                rng=np.random.default_rng(ss["network"]),
+                env=self.env,
+                replay_capacity=replay_cap,
+                end_slot=sc.slots,
+                on_policy=self._on_policy,
+                on_tuples=self._on_tuples,
+                policy_payload=self.learners.policy_params,
+            )
+        except ValueError as exc:
+            fld, _, problem = str(exc).partition(": ")
+            raise ConfigError(f"network.{fld}", problem) from None
+        horizon = max(sc.network.schedule.tuple_queue, sc.network.routing.relay_max_age)
+        horizon += sc.network.delay_slots // sc.network.slots_per_step + 4
+        self.store = TupleStore(spec.obs_dims, spec.act_dims, horizon)
+        #: version of origin j held by receiver i (-1: the random initial copy)
+        self.copies = np.full((spec.n_agents, spec.n_agents), -1, dtype=np.int64)
+        self.epoch_rows: list[dict[str, Any]] = []
+        self.steps_done = start_step
+        self.train_time = 0.0
+        self.checkpoint_path: Path | None = None
+        self.resumed_from = start_step
+
+    # ------------------------------------------------------------------ network hooks
+    def _on_policy(self, receiver: int, origin: int, version: int, payload: Any, step: int) -> None:
+        self.learners.set_peer_policy(receiver, origin, payload)
+        self.copies[receiver, origin] = version
+
+    def _on_tuples(self, receiver: int, runs: list[Run], step: int) -> None:
+        self.learners.store(receiver, *self._batch(receiver, runs))
+
+    def _batch(self, receiver: int, runs: list[Run]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        s, a, r, s2 = self.store.global_batch(receiver, runs)
+        return s, a, r, s2
+
+    # ------------------------------------------------------------------ the loop
+    def _step_loop(self, bar: Progress | None):  # type: ignore[no-untyped-def]
+        sc, env, k = self.sc, self.env, self.sc.network.slots_per_step
+        horizon = self.spec.horizon
+        states: list[np.ndarray] | None = None
+        stats = EpochStats()
+        t_step = 0
+        for n in range(self.steps_done, sc.steps):
+            yield env.timeout(PHASES * n * k + ACT - env.now)
+            if states is None:
+                states = self.task.reset(self.task_rng)
+                self.learners.reset_noise()
+                t_step = 0
+            actions = self.learners.act(states, explore=True)
+            res = self.task.step(actions)
+            self.store.put(n, states, actions, res.next_states, np.asarray(res.rewards, np.float32))
+            stats.rewards.append(np.asarray(res.rewards, np.float64))
+            states = res.next_states
+            t_step += 1
+            done = bool(res.done) or t_step >= horizon
+            yield env.timeout(PHASES * ((n + 1) * k - 1) + TRAIN - env.now)
+            self.net.flush((n + 1) * k)
+            t0 = time.perf_counter()
+            stats.add_metrics(self.learners.train_step())
+            self.train_time += time.perf_counter() - t0
+            self.steps_done = n + 1
+            if done:
+                self._end_epoch(stats)
+                stats = EpochStats()
+                states = None
+                every = sc.train.checkpoint_every
+                if every and self.checkpoint_path and len(self.epoch_rows) % every == 0:
+                    save_checkpoint(self, self.checkpoint_path)
+            if bar is not None:
+                bar.update(n + 1, self._bar_text())
+        if stats.rewards:
+            self._end_epoch(stats)
+
+    def _bar_text(self) -> str:
+        if not self.epoch_rows:
+            return ""
+        last = self.epoch_rows[-1]
+        return f"epoch {last['epoch']} reward {last['reward']:.3f}"
+
+    def _end_epoch(self, stats: EpochStats) -> None:
+        rewards = np.stack(stats.rewards)  # [T, D]
+        epoch = len(self.epoch_rows)
+        row: dict[str, Any] = {
+            "epoch": epoch,
+            "seed": self.sc.seed,
+            "step": self.steps_done,
+            "reward": float(rewards.mean()),
+        }
+        for i in range(rewards.shape[1]):
+            row[f"reward_{i}"] = float(rewards[:, i].mean())
+        for key, vals in sorted(stats.metrics.items()):
+            row[key.replace("/", "_")] = float(np.mean(vals)) if vals else float("nan")
+        every = self.sc.train.eval_every
+        row["eval_reward"] = self.evaluate() if every and (epoch + 1) % every == 0 else float("nan")
+        self.epoch_rows.append(row)
+
+    def evaluate(self) -> float:
+        """Mean per-step reward of noise-free episodes on a separate task instance."""
+        totals = []
+        for _ in range(self.sc.train.eval_episodes):
+            states = self.eval_task.reset(self.eval_rng)
+            rs = []
+            for _t in range(self.spec.horizon):
+                res = self.eval_task.step(self.learners.act(states, explore=False))
+                rs.append(float(np.mean(res.rewards)))
+                states = res.next_states
+                if res.done:
+                    break
+            totals.append(float(np.mean(rs)))
+        return float(np.mean(totals))
+
+    def run(self, progress: bool | None = None) -> RunResult:
+        t0 = time.perf_counter()
+        with Progress(self.sc.steps, self.sc.name, enabled=progress) as bar:
+            bar.update(self.steps_done)
+            self.env.process(self._step_loop(bar))
+            self.env.run(until=PHASES * self.sc.slots)
+        self.net.flush(self.sc.slots)
+        wall = time.perf_counter() - t0
+        return RunResult(self.net, self.sc.steps, wall, {})
+
+    def epochs_frame(self) -> pd.DataFrame:
+        return pd.DataFrame(self.epoch_rows)
+
+
+CHECKPOINT = "checkpoint.pt"
+
+
+def save_checkpoint(ls: Lockstep, path: Path) -> None:
+    """Everything to continue bit-identically, written atomically; reads back with
+    ``torch.load(weights_only=True)`` (tensors, plain containers and one JSON string)."""
+    import json
+
+    import torch
+
+    from channels.state import network_state
+
+    net_state, arrays = network_state(ls.net)
+    task_state = ls.task.state_dict() if hasattr(ls.task, "state_dict") else None
+    meta = {
+        "config": dump_scenario(ls.sc),
+        "steps_done": ls.steps_done,
+        "train_time": ls.train_time,
+        "epoch_rows": ls.epoch_rows,
+        "task_rng": ls.task_rng.bit_generator.state,
+        "eval_rng": ls.eval_rng.bit_generator.state,
+        "task": task_state,
+        "network": net_state,
+    }
+    tensors = {f"net/{k}": torch.from_numpy(np.ascontiguousarray(v)) for k, v in arrays.items()}
+    store = ls.store
+    for name in ("s", "a", "s2"):
+        for i, arr in enumerate(getattr(store, name)):
+            tensors[f"store/{name}/{i}"] = torch.from_numpy(arr.copy())
+    tensors["store/r"] = torch.from_numpy(store.r.copy())
+    tensors["copies"] = torch.from_numpy(ls.copies.copy())
+    blob = {"meta": json.dumps(meta), "tensors": tensors, "learners": ls.learners.state_dict()}
+    tmp = path.with_name(f".{path.name}.tmp")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    torch.save(blob, tmp)
+    tmp.replace(path)
+
+
+def load_checkpoint(sc: Scenario, path: Path) -> Lockstep:
+    """Rebuild a run from ``path``; the scenario must be the one that wrote it."""
+    import json
+
+    import torch
+
+    from channels.state import load_network_state
+
+    blob = torch.load(path, weights_only=True)
+    meta = json.loads(blob["meta"])
+    if meta["config"] != dump_scenario(sc):
+        raise ConfigError("--resume", f"the scenario differs from the one checkpointed in {path}")
+    ls = Lockstep(sc, start_step=meta["steps_done"])
+    tensors = blob["tensors"]
+    arrays = {k[4:]: v.numpy() for k, v in tensors.items() if k.startswith("net/")}
+    load_network_state(ls.net, meta["network"], arrays)
+    for name in ("s", "a", "s2"):
+        for i, arr in enumerate(getattr(ls.store, name)):
+            arr[...] = tensors[f"store/{name}/{i}"].numpy()
+    ls.store.r[...] = tensors["store/r"].numpy()
+    ls.copies[...] = tensors["copies"].numpy()
+    ls.learners.load_state_dict(blob["learners"])
+    ls.task_rng.bit_generator.state = meta["task_rng"]
+    ls.eval_rng.bit_generator.state = meta["eval_rng"]
+    if meta["task"] is not None and hasattr(ls.task, "load_state_dict"):
+        ls.task.load_state_dict(meta["task"])
+    ls.epoch_rows = meta["epoch_rows"]
+    ls.train_time = meta["train_time"]
+    return ls
+
+
+def run_learning(sc: Scenario, out: Path, *, resume: bool = False, progress: bool | None = None) -> dict[str, Any]:
+    """Train a learner scenario and write its results (see the README's Outputs)."""
+    ckpt = out / CHECKPOINT
+    if resume:
+        if not ckpt.exists():
+            raise ConfigError("--resume", f"no checkpoint in {out} (set train.checkpoint_every)")
+        ls = load_checkpoint(sc, ckpt)
+    else:
+        ls = Lockstep(sc)
+    if sc.train.checkpoint_every:
+        ls.checkpoint_path = ckpt
+    res = ls.run(progress=progress)
+    epochs = ls.epochs_frame()
+    final_eval = ls.evaluate() if sc.train.eval_episodes else float("nan")
+    res.extra = {
+        "epochs": len(epochs),
+        "final_eval_reward": final_eval,
+        "final_train_reward": float(epochs["reward"].iloc[-1]) if len(epochs) else None,
+        "steps_per_s": sc.steps / res.wall_s if res.wall_s > 0 else None,
+        "train_s": round(ls.train_time, 3),
+        "learner": type(sc.learner).KIND,
+        "resumed_from_step": ls.resumed_from if resume else None,
+    }
+    out.mkdir(parents=True, exist_ok=True)
+    write_text(out / "config.yaml", dump_scenario(sc))
+    write_parquet(out / "deliveries.parquet", deliveries_frame(res.network.deliveries))
+    write_parquet(out / "aoi.parquet", aoi_frame(res.network.aoi))
+    write_parquet(out / "epochs.parquet", epochs)
+    summary = network_summary(sc, res)
+    write_json(out / "summary.json", summary)
+    return summary

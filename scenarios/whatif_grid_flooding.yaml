@@ -1,0 +1,10 @@
+# What-if: a 4x4 grid with flooding at lambda = e^-1, one slot per step.
+name: whatif-grid4x4-flooding
+seed: 0
+steps: 5000
+network:
+  topology: {kind: grid, n_agents: 16, rows: 4, cols: 4}
+  channel: {kind: bernoulli, p: e^-1, bits_per_slot: 15000}
+  routing: {kind: flooding}
+  schedule: {kind: alternate, tuples_per_batch: 33}
+traffic: {policy_params: 986, state_dim: 6, action_dim: 2}
