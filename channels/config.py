@@ -94,8 +94,12 @@ class BernoulliChannelConfig(ChannelConfig):
     """The paper's model: independent per-agent channel access with probability p per slot."""
 
     KIND: ClassVar[str] = "bernoulli"
-    p: float = field(default=0.3679, metadata=_doc("channel access probability per slot", ge=0.0, le=1.0))
-    bits_per_slot: int = field(default=15000, metadata=_doc("bits an agent may send per access", gt=0))
+    p: float = field(
+        default=0.3679, metadata=_doc("channel access probability per slot", ge=0.0, le=1.0)
+    )
+    bits_per_slot: int = field(
+        default=15000, metadata=_doc("bits an agent may send per access", gt=0)
+    )
 
 
 @dataclass(frozen=True)
@@ -103,8 +107,12 @@ class ErasureChannelConfig(ChannelConfig):
     """Send every slot; each packet reaches each neighbour independently with probability q."""
 
     KIND: ClassVar[str] = "erasure"
-    q: float = field(default=0.5, metadata=_doc("per-packet, per-receiver success probability", ge=0.0, le=1.0))
-    bits_per_slot: int = field(default=15000, metadata=_doc("bits an agent may send per slot", gt=0))
+    q: float = field(
+        default=0.5, metadata=_doc("per-packet, per-receiver success probability", ge=0.0, le=1.0)
+    )
+    bits_per_slot: int = field(
+        default=15000, metadata=_doc("bits an agent may send per slot", gt=0)
+    )
     ack: bool = field(default=False, metadata=_doc("retransmit packets some neighbour missed"))
     max_retries: int = field(default=3, metadata=_doc("retransmissions per packet with ack", ge=0))
 
@@ -126,32 +134,48 @@ class GilbertElliottChannelConfig(ChannelConfig):
     """Bursty loss: each directed link follows a two-state (good/bad) Markov chain per slot."""
 
     KIND: ClassVar[str] = "gilbert_elliott"
-    p_good_to_bad: float = field(default=0.05, metadata=_doc("P(good -> bad) per slot", ge=0.0, le=1.0))
-    p_bad_to_good: float = field(default=0.3, metadata=_doc("P(bad -> good) per slot", ge=0.0, le=1.0))
-    loss_good: float = field(default=0.0, metadata=_doc("packet loss probability in good", ge=0.0, le=1.0))
-    loss_bad: float = field(default=1.0, metadata=_doc("packet loss probability in bad", ge=0.0, le=1.0))
-    bits_per_slot: int = field(default=15000, metadata=_doc("bits an agent may send per slot", gt=0))
+    p_good_to_bad: float = field(
+        default=0.05, metadata=_doc("P(good -> bad) per slot", ge=0.0, le=1.0)
+    )
+    p_bad_to_good: float = field(
+        default=0.3, metadata=_doc("P(bad -> good) per slot", ge=0.0, le=1.0)
+    )
+    loss_good: float = field(
+        default=0.0, metadata=_doc("packet loss probability in good", ge=0.0, le=1.0)
+    )
+    loss_bad: float = field(
+        default=1.0, metadata=_doc("packet loss probability in bad", ge=0.0, le=1.0)
+    )
+    bits_per_slot: int = field(
+        default=15000, metadata=_doc("bits an agent may send per slot", gt=0)
+    )
 
     def __post_init__(self) -> None:
         if self.p_good_to_bad + self.p_bad_to_good == 0.0:
-            raise ValueError("p_bad_to_good: the chain never moves (both transition probabilities 0)")
+            raise ValueError(
+                "p_bad_to_good: the chain never moves (both transition probabilities 0)"
+            )
 
 
 @dataclass(frozen=True)
 class RoutingConfig:
     """How received items travel on: flooding (relay to neighbours) or single hop only."""
 
-    kind: str = field(default="flooding", metadata=_doc("forwarding protocol", choices=("flooding", "none")))
+    kind: str = field(
+        default="flooding", metadata=_doc("forwarding protocol", choices=("flooding", "none"))
+    )
     relay_order: str = field(
         default="freshest",
         metadata=_doc(
-            "which origin's relayed item goes first: newest item, earliest arrival, or origins in turn",
+            "which origin's relayed item goes first: newest, earliest arrival, or in turn",
             choices=("freshest", "fifo", "round_robin"),
         ),
     )
     relay_share: float = field(
         default=0.5,
-        metadata=_doc("share of a node's sends given to relayed items when both are waiting", ge=0.0, le=1.0),
+        metadata=_doc(
+            "share of a node's sends given to relayed items when both are waiting", ge=0.0, le=1.0
+        ),
     )
     prune: bool = field(
         default=True,
@@ -188,7 +212,9 @@ class AlternateScheduleConfig(ScheduleConfig):
     """The paper's: one complete policy version, then a batch of tuples, and again."""
 
     KIND: ClassVar[str] = "alternate"
-    tuples_per_batch: int = field(default=33, metadata=_doc("tuples sent between two policy versions", ge=1))
+    tuples_per_batch: int = field(
+        default=33, metadata=_doc("tuples sent between two policy versions", ge=1)
+    )
 
 
 @dataclass(frozen=True)
@@ -197,7 +223,8 @@ class ShareScheduleConfig(ScheduleConfig):
 
     KIND: ClassVar[str] = "share"
     policy_share: float = field(
-        default=0.5, metadata=_doc("fraction of access slots for policies (1 = only policies)", ge=0.0, le=1.0)
+        default=0.5,
+        metadata=_doc("fraction of access slots for policies (1 = only policies)", ge=0.0, le=1.0),
     )
 
 
@@ -205,7 +232,9 @@ class ShareScheduleConfig(ScheduleConfig):
 class EncodingConfig:
     """How items become bits (see docs: 986 float32 values -> 3 packets of 15000 bits)."""
 
-    value: str = field(default="float32", metadata=_doc("number encoding", choices=("float32", "float16")))
+    value: str = field(
+        default="float32", metadata=_doc("number encoding", choices=("float32", "float16"))
+    )
     header_bits: int = field(default=64, metadata=_doc("bits of header per packet", ge=0))
 
     @property
@@ -220,7 +249,9 @@ class OutageConfig:
     start: int = field(metadata=_doc("first slot of the outage", ge=0))
     end: int = field(metadata=_doc("first slot after the outage", ge=0))
     node: int | None = field(default=None, metadata=_doc("the agent that is down"))
-    link: tuple[int, int] | None = field(default=None, metadata=_doc("the undirected link that is down"))
+    link: tuple[int, int] | None = field(
+        default=None, metadata=_doc("the undirected link that is down")
+    )
 
     def __post_init__(self) -> None:
         if self.end <= self.start:
@@ -234,16 +265,26 @@ class NetworkConfig:
     """Everything about the network between the agents."""
 
     topology: TopologyConfig = field(default_factory=TopologyConfig, metadata=_doc("the graph"))
-    channel: ChannelConfig = field(default_factory=BernoulliChannelConfig, metadata=_doc("the channel model"))
+    channel: ChannelConfig = field(
+        default_factory=BernoulliChannelConfig, metadata=_doc("the channel model")
+    )
     routing: RoutingConfig = field(default_factory=RoutingConfig, metadata=_doc("forwarding"))
     schedule: ScheduleConfig = field(
         default_factory=AlternateScheduleConfig, metadata=_doc("what each node sends")
     )
     encoding: EncodingConfig = field(default_factory=EncodingConfig, metadata=_doc("bits per item"))
-    slots_per_step: int = field(default=1, metadata=_doc("channel slots per environment step", ge=1))
-    delay_slots: int = field(default=0, metadata=_doc("propagation delay added to every delivery", ge=0))
-    outages: tuple[OutageConfig, ...] = field(default=(), metadata=_doc("scheduled node/link outages"))
-    record_deliveries: bool = field(default=True, metadata=_doc("keep one record per received packet"))
+    slots_per_step: int = field(
+        default=1, metadata=_doc("channel slots per environment step", ge=1)
+    )
+    delay_slots: int = field(
+        default=0, metadata=_doc("propagation delay added to every delivery", ge=0)
+    )
+    outages: tuple[OutageConfig, ...] = field(
+        default=(), metadata=_doc("scheduled node/link outages")
+    )
+    record_deliveries: bool = field(
+        default=True, metadata=_doc("keep one record per received packet")
+    )
 
     def __post_init__(self) -> None:
         n = self.topology.n_agents
@@ -257,4 +298,6 @@ class NetworkConfig:
             ends = [o.node] if o.node is not None else list(o.link or ())
             for end in ends:
                 if not 0 <= end < n:
-                    raise ValueError(f"outages[{k}]: node {end} does not exist (agents are 0..{n - 1})")
+                    raise ValueError(
+                        f"outages[{k}]: node {end} does not exist (agents are 0..{n - 1})"
+                    )

@@ -106,7 +106,9 @@ class IdealChannel(ChannelModel):
 class BernoulliChannel(ChannelModel):
     """Independent access with probability p per slot; with access, all neighbours hear."""
 
-    def __init__(self, cfg: BernoulliChannelConfig, n_agents: int, rng: np.random.Generator) -> None:
+    def __init__(
+        self, cfg: BernoulliChannelConfig, n_agents: int, rng: np.random.Generator
+    ) -> None:
         super().__init__(cfg, n_agents, rng)
         self.samplers = [GapSampler(cfg.p, rng) for _ in range(n_agents)]
 
@@ -227,4 +229,3 @@ def build_channel(cfg: ChannelConfig, n_agents: int, rng: np.random.Generator) -
         GilbertElliottChannelConfig: GilbertElliottChannel,
     }
     return models[type(cfg)](cfg, n_agents, rng)  # type: ignore[arg-type]
-

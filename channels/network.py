@@ -36,7 +36,19 @@ PHASES = 4
 class DeliveryLog:
     """Columnar record of every packet that reached a receiver."""
 
-    COLUMNS = ("slot", "receiver", "origin", "sender", "kind", "seq", "fragment", "count", "hops", "bits", "new")
+    COLUMNS = (
+        "slot",
+        "receiver",
+        "origin",
+        "sender",
+        "kind",
+        "seq",
+        "fragment",
+        "count",
+        "hops",
+        "bits",
+        "new",
+    )
 
     def __init__(self) -> None:
         self.rows: list[tuple[int, ...]] = []
@@ -101,7 +113,9 @@ class Network:
             tuple(tuple(r for r in range(n) if r != s) for s in range(n)) if ideal else topo
         )
         relay_from = relay_sources(self.nbrs, cfg.routing.prune)
-        horizon = max(cfg.schedule.tuple_queue, cfg.routing.relay_max_age) + cfg.delay_slots // self.k + 2
+        horizon = (
+            max(cfg.schedule.tuple_queue, cfg.routing.relay_max_age) + cfg.delay_slots // self.k + 2
+        )
         self.aoi = AoiLog()
         self.deliveries = DeliveryLog()
         src = list(sources) if sources is not None else [True] * n
@@ -237,7 +251,19 @@ class Network:
             new = nodes[r].receive(pkt, sender, step, on_policy, on_tuples)
             if rows is not None:
                 rows.append(
-                    (slot, r, pkt.origin, sender, pkt.kind, pkt.seq, pkt.frag, pkt.count, pkt.hops, pkt.bits, new)
+                    (
+                        slot,
+                        r,
+                        pkt.origin,
+                        sender,
+                        pkt.kind,
+                        pkt.seq,
+                        pkt.frag,
+                        pkt.count,
+                        pkt.hops,
+                        pkt.bits,
+                        new,
+                    )
                 )
 
     # ------------------------------------------------------------------ driving

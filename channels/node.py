@@ -113,8 +113,10 @@ class Node:
             self.own_queue.discard_below(step + 1 - self.queue_cap)
 
     def _own_policy_ready(self, step: int) -> bool:
-        return self.nfrag > 0 and self.source and (
-            self.tx_version >= 0 or step > self.last_sent_version
+        return (
+            self.nfrag > 0
+            and self.source
+            and (self.tx_version >= 0 or step > self.last_sent_version)
         )
 
     def _policy_ready(self, step: int) -> bool:
@@ -127,7 +129,9 @@ class Node:
         return relay_count < self.relay_share * (own_count + relay_count + 1)
 
     # ------------------------------------------------------------------ choosing packets
-    def select(self, step: int, budget: float, payload: Callable[[int], Any] | None) -> list[Packet]:
+    def select(
+        self, step: int, budget: float, payload: Callable[[int], Any] | None
+    ) -> list[Packet]:
         """The packets this node sends in a slot of ``step`` with ``budget`` bits."""
         self._refresh_own(step)
         out: list[Packet] = []
@@ -273,13 +277,21 @@ class Node:
         origin = self._pick_relay_data(step) if self.flooding and self.relay_data else None
         if origin is None and not own_ok:
             return None
-        if origin is not None and (not own_ok or self._prefer_relay(self.counts[2], self.counts[3])):
+        if origin is not None and (
+            not own_ok or self._prefer_relay(self.counts[2], self.counts[3])
+        ):
             pending = self.relay_data[origin]
             hops = self.relay_hops.get(origin, 1) + 1
             newest = self.relay_order != "fifo"
             relay = True
         else:
-            origin, pending, hops, newest, relay = self.id, self.own_queue, 1, self.newest_first, False
+            origin, pending, hops, newest, relay = (
+                self.id,
+                self.own_queue,
+                1,
+                self.newest_first,
+                False,
+            )
         tb = self.tuple_bits[origin]
         fit = int((room - self.header) // tb) if room != float("inf") else limit
         k = min(limit, fit)

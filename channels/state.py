@@ -54,7 +54,9 @@ def node_state(node: Node, pay: _Payloads) -> dict[str, Any]:
     st: dict[str, Any] = {k: getattr(node, k) for k in _PLAIN}
     st["tx_payload"] = pay.ref(node.tx_payload)
     st["own_queue"] = node.own_queue.to_state()
-    st["relay_pol"] = [[j, e[0], pay.ref(e[1]), e[2], e[3]] for j, e in sorted(node.relay_pol.items())]
+    st["relay_pol"] = [
+        [j, e[0], pay.ref(e[1]), e[2], e[3]] for j, e in sorted(node.relay_pol.items())
+    ]
     tx = node.relay_tx
     st["relay_tx"] = None if tx is None else [tx[0], tx[1], tx[2], pay.ref(tx[3]), tx[4]]
     st["last_relayed"] = node.last_relayed
@@ -79,7 +81,11 @@ def load_node_state(node: Node, st: dict[str, Any], arrays: dict[str, np.ndarray
         for j, v, ref, arr, hops in st["relay_pol"]
     }
     tx = st["relay_tx"]
-    node.relay_tx = None if tx is None else [tx[0], tx[1], tx[2], arrays[tx[3]] if tx[3] is not None else None, tx[4]]
+    node.relay_tx = (
+        None
+        if tx is None
+        else [tx[0], tx[1], tx[2], arrays[tx[3]] if tx[3] is not None else None, tx[4]]
+    )
     node.last_relayed = st["last_relayed"]
     node.last_relayed_data = st["last_relayed_data"]
     node.relay_data = {j: IntervalSet.from_state(s) for j, s in st["relay_data"]}

@@ -27,7 +27,9 @@ def aoi_frame(log: AoiLog) -> pd.DataFrame:
             "step": np.asarray(c["step"], dtype=np.int64),
             "receiver": np.asarray(c["receiver"], dtype=np.int32),
             "origin": np.asarray(c["origin"], dtype=np.int32),
-            "kind": pd.Categorical.from_codes(np.asarray(c["kind"], dtype=np.int8), list(AOI_KINDS)),
+            "kind": pd.Categorical.from_codes(
+                np.asarray(c["kind"], dtype=np.int8), list(AOI_KINDS)
+            ),
             "ref": np.asarray(c["ref"], dtype=np.int64),
         }
     )
@@ -47,7 +49,12 @@ def segments(df: pd.DataFrame, steps: int) -> pd.DataFrame:
     """Each record becomes a segment ``[start, end)`` of steps with ages ``lo..hi``."""
     df = _dedupe_steps(df)
     if df.empty:
-        return df.assign(end=pd.Series(dtype=np.int64), lo=pd.Series(dtype=np.int64), hi=pd.Series(dtype=np.int64), updated=pd.Series(dtype=bool))
+        return df.assign(
+            end=pd.Series(dtype=np.int64),
+            lo=pd.Series(dtype=np.int64),
+            hi=pd.Series(dtype=np.int64),
+            updated=pd.Series(dtype=bool),
+        )
     start = df["step"].to_numpy()
     nxt = np.empty_like(start)
     nxt[:-1] = start[1:]
@@ -136,7 +143,22 @@ def aoi_summary(df: pd.DataFrame, steps: int) -> pd.DataFrame:
     rows = []
     for (r, o, k), g in seg.groupby(SERIES, observed=True, sort=True):
         rows.append({"receiver": int(r), "origin": int(o), "kind": str(k), **series_stats(g)})
-    return pd.DataFrame(rows, columns=["receiver", "origin", "kind", "mean", "peak_mean", "p99", "max", "steps", "m1", "m2", "m3"])
+    return pd.DataFrame(
+        rows,
+        columns=[
+            "receiver",
+            "origin",
+            "kind",
+            "mean",
+            "peak_mean",
+            "p99",
+            "max",
+            "steps",
+            "m1",
+            "m2",
+            "m3",
+        ],
+    )
 
 
 def ccdf(df: pd.DataFrame, steps: int, xs: Iterable[int] | None = None) -> pd.DataFrame:
@@ -149,5 +171,13 @@ def ccdf(df: pd.DataFrame, steps: int, xs: Iterable[int] | None = None) -> pd.Da
         total = float((hi - lo + 1).sum())
         grid = np.arange(int(hi.max()) + 1) if xs is None else np.asarray(list(xs))
         for x in grid:
-            rows.append({"receiver": int(r), "origin": int(o), "kind": str(k), "x": int(x), "p": _exceed(lo, hi, x) / total})
+            rows.append(
+                {
+                    "receiver": int(r),
+                    "origin": int(o),
+                    "kind": str(k),
+                    "x": int(x),
+                    "p": _exceed(lo, hi, x) / total,
+                }
+            )
     return pd.DataFrame(rows, columns=["receiver", "origin", "kind", "x", "p"])

@@ -92,13 +92,22 @@ def parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
 
     def scenario_args(sp: argparse.ArgumentParser) -> None:
-        sp.add_argument("file", nargs="?", help="scenario YAML (default: the built-in default scenario)")
-        sp.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a dotted key, e.g. network.channel.p=0.0183")
+        sp.add_argument(
+            "file", nargs="?", help="scenario YAML (default: the built-in default scenario)"
+        )
+        sp.add_argument(
+            "--set",
+            action="append",
+            metavar="KEY=VALUE",
+            help="override a dotted key, e.g. network.channel.p=0.0183",
+        )
 
     sp = sub.add_parser("run", help="run a scenario and write its results")
     scenario_args(sp)
     sp.add_argument("--out", help="result directory (default: runs/<name>)")
-    sp.add_argument("--resume", action="store_true", help="continue from the last checkpoint in --out")
+    sp.add_argument(
+        "--resume", action="store_true", help="continue from the last checkpoint in --out"
+    )
     sp.add_argument("--quiet", action="store_true", help="no progress bar")
     sp.set_defaults(func=cmd_run)
 

@@ -121,7 +121,10 @@ def _coerce(value: Any, tp: Any, path: str) -> Any:
         elif origin is tuple and args:
             if len(args) != len(value):
                 raise ConfigError(path, f"must have {len(args)} items, got {len(value)}")
-            items = [_coerce(v, a, f"{path}[{k}]") for k, (v, a) in enumerate(zip(value, args, strict=True))]
+            items = [
+                _coerce(v, a, f"{path}[{k}]")
+                for k, (v, a) in enumerate(zip(value, args, strict=True))
+            ]
         else:
             item_tp = args[0] if args else Any
             items = [_coerce(v, item_tp, f"{path}[{k}]") for k, v in enumerate(value)]
@@ -137,7 +140,9 @@ def _coerce(value: Any, tp: Any, path: str) -> Any:
 
 def _check_bounds(value: Any, meta: Mapping[str, Any], path: str) -> None:
     if "choices" in meta and value not in meta["choices"]:
-        raise ConfigError(path, f"must be one of {', '.join(map(str, meta['choices']))}, got {value!r}")
+        raise ConfigError(
+            path, f"must be one of {', '.join(map(str, meta['choices']))}, got {value!r}"
+        )
     if not isinstance(value, int | float) or isinstance(value, bool):
         return
     if isinstance(value, float) and math.isnan(value):
@@ -165,7 +170,9 @@ def build(cls: type, data: Any, path: str = "") -> Any:
         if kind is None:
             raise ConfigError(_join(path, "kind"), f"is required (one of {', '.join(sorted(reg))})")
         if kind not in reg:
-            raise ConfigError(_join(path, "kind"), f"unknown kind {kind!r} (one of {', '.join(sorted(reg))})")
+            raise ConfigError(
+                _join(path, "kind"), f"unknown kind {kind!r} (one of {', '.join(sorted(reg))})"
+            )
         cls = reg[kind]
     elif "kind" in data and getattr(cls, "KIND", None):
         if data["kind"] != cls.KIND:
@@ -247,7 +254,9 @@ def apply_override(data: dict[str, Any], parts: list[str], value: Any) -> None:
             nxt = {}
             node[part] = nxt
         elif not isinstance(nxt, dict):
-            raise ConfigError(".".join(parts[: k + 1]), "is not a mapping, cannot set a key inside it")
+            raise ConfigError(
+                ".".join(parts[: k + 1]), "is not a mapping, cannot set a key inside it"
+            )
         node = nxt
     node[parts[-1]] = value
 
@@ -257,8 +266,12 @@ def field_docs(cls: type) -> list[tuple[str, str, Any, str]]:
     rows = []
     hints = typing.get_type_hints(cls)
     for f in dataclasses.fields(cls):
-        default = f.default if f.default is not dataclasses.MISSING else (
-            f.default_factory() if f.default_factory is not dataclasses.MISSING else "required"
+        default = (
+            f.default
+            if f.default is not dataclasses.MISSING
+            else (
+                f.default_factory() if f.default_factory is not dataclasses.MISSING else "required"
+            )
         )
         rows.append((f.name, _type_name(hints[f.name]), default, f.metadata.get("doc", "")))
     return rows

@@ -51,7 +51,14 @@ class TupleStore:
         self.s2 = [np.zeros((horizon, d), np.float32) for d in obs_dims]
         self.r = np.zeros((horizon, len(obs_dims)), np.float32)
 
-    def put(self, step: int, s: list[np.ndarray], a: list[np.ndarray], s2: list[np.ndarray], r: np.ndarray) -> None:
+    def put(
+        self,
+        step: int,
+        s: list[np.ndarray],
+        a: list[np.ndarray],
+        s2: list[np.ndarray],
+        r: np.ndarray,
+    ) -> None:
         k = step % self.h
         for i in range(len(s)):
             self.s[i][k] = s[i]
@@ -93,7 +100,8 @@ class Lockstep:
         spec = self.task.spec
         if spec.n_agents != sc.n_agents:
             raise ConfigError(
-                "network.topology.n_agents", f"is {sc.n_agents} but the task has {spec.n_agents} agents"
+                "network.topology.n_agents",
+                f"is {sc.n_agents} but the task has {spec.n_agents} agents",
             )
         self.spec = spec
         self.task_rng = np.random.default_rng(ss["task"])
@@ -103,7 +111,12 @@ class Lockstep:
         enc = sc.network.encoding
         budget = sc.network.channel.budget_bits
         sizes = [
-            ItemSizes(self.learners.n_policy_params(i), 2 * spec.obs_dims[i] + spec.act_dims[i], enc, budget)
+            ItemSizes(
+                self.learners.n_policy_params(i),
+                2 * spec.obs_dims[i] + spec.act_dims[i],
+                enc,
+                budget,
+            )
             for i in range(spec.n_agents)
         ]
         self.env = simpy.Environment(initial_time=PHASES * start_step * sc.network.slots_per_step)
@@ -142,7 +155,9 @@ class Lockstep:
     def _on_tuples(self, receiver: int, runs: list[Run], step: int) -> None:
         self.learners.store(receiver, *self._batch(receiver, runs))
 
-    def _batch(self, receiver: int, runs: list[Run]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def _batch(
+        self, receiver: int, runs: list[Run]
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         s, a, r, s2 = self.store.global_batch(receiver, runs)
         return s, a, r, s2
 
@@ -305,7 +320,9 @@ def load_checkpoint(sc: Scenario, path: Path) -> Lockstep:
     return ls
 
 
-def run_learning(sc: Scenario, out: Path, *, resume: bool = False, progress: bool | None = None) -> dict[str, Any]:
+def run_learning(
+    sc: Scenario, out: Path, *, resume: bool = False, progress: bool | None = None
+) -> dict[str, Any]:
     """Train a learner scenario and write its results (see the README's Outputs)."""
     ckpt = out / CHECKPOINT
     if resume:

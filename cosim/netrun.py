@@ -84,7 +84,9 @@ def deliveries_frame(log: DeliveryLog) -> pd.DataFrame:
             "receiver": np.asarray(c["receiver"], dtype=np.int32),
             "origin": np.asarray(c["origin"], dtype=np.int32),
             "sender": np.asarray(c["sender"], dtype=np.int32),
-            "kind": pd.Categorical.from_codes(np.asarray(c["kind"], dtype=np.int8), list(KIND_NAMES)),
+            "kind": pd.Categorical.from_codes(
+                np.asarray(c["kind"], dtype=np.int8), list(KIND_NAMES)
+            ),
             "seq": np.asarray(c["seq"], dtype=np.int64),
             "fragment": np.asarray(c["fragment"], dtype=np.int32),
             "count": np.asarray(c["count"], dtype=np.int32),

@@ -10,7 +10,9 @@ from typing import TextIO
 class Progress:
     """``with Progress(total, "run") as bar: bar.update(done)``; draws at most 10 times/s."""
 
-    def __init__(self, total: int, label: str, *, enabled: bool | None = None, stream: TextIO | None = None) -> None:
+    def __init__(
+        self, total: int, label: str, *, enabled: bool | None = None, stream: TextIO | None = None
+    ) -> None:
         self.total = max(1, int(total))
         self.label = label
         self.stream = stream or sys.stderr

@@ -9,7 +9,9 @@ from cosim.configload import ConfigError
 from cosim.scenario import Scenario
 
 
-def run_to_dir(sc: Scenario, out: Path, *, resume: bool = False, progress: bool | None = None) -> dict[str, Any]:
+def run_to_dir(
+    sc: Scenario, out: Path, *, resume: bool = False, progress: bool | None = None
+) -> dict[str, Any]:
     """Run ``sc`` and write its results under ``out``; returns the summary."""
     if out.exists() and not out.is_dir():
         raise ConfigError("--out", f"{out} exists and is not a directory")

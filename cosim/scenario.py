@@ -26,7 +26,9 @@ class TrafficConfig:
     """Network-only stand-in for learners: what each agent produces every step."""
 
     policy_params: int = field(default=986, metadata={"doc": "values per policy vector", "ge": 0})
-    state_dim: int = field(default=6, metadata={"doc": "local state size (tuple = 2*state + action)", "ge": 0})
+    state_dim: int = field(
+        default=6, metadata={"doc": "local state size (tuple = 2*state + action)", "ge": 0}
+    )
     action_dim: int = field(default=2, metadata={"doc": "local action size", "ge": 0})
     sources: tuple[int, ...] | None = field(
         default=None, metadata={"doc": "agents that produce traffic (default: all)"}
@@ -38,7 +40,8 @@ class AoiConfig:
     """Age-of-Information bookkeeping."""
 
     replay_window: int = field(
-        default=20000, metadata={"doc": "replay capacity behind Delta^i(n) (oldest sample age)", "ge": 1}
+        default=20000,
+        metadata={"doc": "replay capacity behind Delta^i(n) (oldest sample age)", "ge": 1},
     )
 
 
@@ -46,10 +49,15 @@ class AoiConfig:
 class TrainConfig:
     """How a learning run is driven and evaluated (learner scenarios only)."""
 
-    eval_every: int = field(default=50, metadata={"doc": "evaluate every K epochs (0: never)", "ge": 0})
-    eval_episodes: int = field(default=5, metadata={"doc": "noise-free episodes per evaluation", "ge": 1})
+    eval_every: int = field(
+        default=50, metadata={"doc": "evaluate every K epochs (0: never)", "ge": 0}
+    )
+    eval_episodes: int = field(
+        default=5, metadata={"doc": "noise-free episodes per evaluation", "ge": 1}
+    )
     checkpoint_every: int = field(
-        default=0, metadata={"doc": "write a resumable checkpoint every K epochs (0: never)", "ge": 0}
+        default=0,
+        metadata={"doc": "write a resumable checkpoint every K epochs (0: never)", "ge": 0},
     )
 
 
@@ -64,9 +72,13 @@ class Scenario:
     traffic: TrafficConfig | None = field(default=None, metadata={"doc": "network-only stand-in"})
     task: Any = field(default=None, metadata={"doc": "the Markov game (with learner)"})
     learner: Any = field(default=None, metadata={"doc": "the learners (with task)"})
-    train: TrainConfig = field(default_factory=TrainConfig, metadata={"doc": "learning-run options"})
+    train: TrainConfig = field(
+        default_factory=TrainConfig, metadata={"doc": "learning-run options"}
+    )
     aoi: AoiConfig = field(default_factory=AoiConfig, metadata={"doc": "AoI bookkeeping"})
-    sweep: Any = field(default=None, metadata={"doc": "grid over dotted keys and seeds (cosim sweep)"})
+    sweep: Any = field(
+        default=None, metadata={"doc": "grid over dotted keys and seeds (cosim sweep)"}
+    )
 
     @property
     def learning(self) -> bool:
@@ -116,22 +128,31 @@ def scenario_from_dict(data: Any) -> Scenario:
     sweep = _build_sweep(data["sweep"]) if data.get("sweep") is not None else None
     if (task is None) != (learner is None):
         missing = "learner" if learner is None else "task"
-        raise ConfigError(missing, "is required when the scenario has a " + ("task" if missing == "learner" else "learner"))
+        raise ConfigError(
+            missing,
+            "is required when the scenario has a "
+            + ("task" if missing == "learner" else "learner"),
+        )
     traffic = base.traffic
     if learner is not None and traffic is not None:
-        raise ConfigError("traffic", "give either traffic (network only) or task + learner, not both")
+        raise ConfigError(
+            "traffic", "give either traffic (network only) or task + learner, not both"
+        )
     if learner is None and traffic is None:
         traffic = TrafficConfig()
     n = base.network.topology.n_agents
     if traffic is not None and traffic.sources is not None:
         for k, s in enumerate(traffic.sources):
             if not 0 <= s < n:
-                raise ConfigError(f"traffic.sources[{k}]", f"agent {s} does not exist (agents are 0..{n - 1})")
+                raise ConfigError(
+                    f"traffic.sources[{k}]", f"agent {s} does not exist (agents are 0..{n - 1})"
+                )
     if task is not None:
         task_n = getattr(task, "n_agents", None)
         if task_n is not None and task_n != n:
             raise ConfigError(
-                "network.topology.n_agents", f"is {n} but task.n_agents is {task_n}; they must agree"
+                "network.topology.n_agents",
+                f"is {n} but task.n_agents is {task_n}; they must agree",
             )
     return dataclasses.replace(base, traffic=traffic, task=task, learner=learner, sweep=sweep)
 
@@ -147,7 +168,9 @@ def read_yaml(path: str | Path) -> dict[str, Any]:
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" (line {mark.line + 1})" if mark is not None else ""
-        raise ConfigError(str(p), f"not valid YAML{where}: {getattr(exc, 'problem', exc)}") from None
+        raise ConfigError(
+            str(p), f"not valid YAML{where}: {getattr(exc, 'problem', exc)}"
+        ) from None
     if data is None:
         raise ConfigError(str(p), "the file is empty")
     if not isinstance(data, dict):
