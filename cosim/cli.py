@@ -67,7 +67,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
 def cmd_sweep(args: argparse.Namespace) -> int:
     from cosim.sweep import run_sweep
 
-    run_sweep(
+    result = run_sweep(
         Path(args.file),
         Path(args.out),
         overrides=args.set or [],
@@ -76,7 +76,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         scheduler=args.scheduler,
         progress=None if not args.quiet else False,
     )
-    return 0
+    for run_id, message, _user in result.failed:
+        print(f"error: run {run_id}: {message}", file=sys.stderr)
+    print(result.line(), file=sys.stderr)
+    return result.exit_code
 
 
 def cmd_report(args: argparse.Namespace) -> int:

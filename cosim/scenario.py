@@ -103,9 +103,9 @@ def _build_task(data: Any) -> Any:
 
 
 def _build_learner(data: Any) -> Any:
-    from learners.config import LearnerConfig
+    import learners  # registers every learner kind
 
-    return build(LearnerConfig, data, "learner")
+    return build(learners.LearnerConfig, data, "learner")
 
 
 def _build_sweep(data: Any) -> Any:

@@ -1,0 +1,336 @@
+"""Run and sweep directories as pandas DataFrames: the one place results are read back.
+
+Example::
+
+    from cosim.results import load_run, load_sweep
+
+    sw = load_sweep("runs/exp2")        # a `cosim sweep --out runs/exp2` directory
+    ep = sw.epochs()                    # run, label, seed, network.channel.p, epoch, reward, ...
+    curves = ep.groupby(["label", "epoch"])["reward"].mean().unstack("label")
+    curves.rolling(25, min_periods=1).mean().plot()          # mean reward per config
+    sw.summaries()[["label", "seed", "wall_s", "steps_per_s", "availability"]]
+    pol = sw.aoi_summary().query("kind == 'policy'")         # per run x receiver x origin
+    pol.groupby("label")[["mean", "p99"]].mean()
+    for run_id, d in sw.iter_deliveries(columns=["slot", "receiver", "kind", "bits"]):
+        ...                                       # one run at a time: deliveries can be big
+
+    run = load_run("runs/exp2/centralized/seed_0")
+    run.config["network"]["channel"], run.summary["wall_s"], run.epochs().tail()
+
+A run directory holds ``config.yaml``, ``summary.json`` (written last: its completion mark),
+``deliveries.parquet``, ``aoi.parquet`` and, for learning runs, ``epochs.parquet``. A sweep
+directory holds ``sweep.json`` and one run directory per run id.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import yaml
+
+from cosim.analytics import segments
+from cosim.configload import ConfigError
+
+SUMMARY = "summary.json"
+INDEX = "sweep.json"
+_SCALARS = (str, int, float, bool, type(None))
+
+
+def lookup(config: dict[str, Any], key: str) -> Any:
+    """The value at a dotted key of a resolved config, None where the path does not exist."""
+    node: Any = config
+    for part in key.split("."):
+        if not isinstance(node, dict) or part not in node:
+            return None
+        node = node[part]
+    return node
+
+
+@dataclass
+class Run:
+    """One finished run directory."""
+
+    path: Path
+    config: dict[str, Any]
+    """The resolved scenario (``config.yaml``)."""
+    summary: dict[str, Any]
+    """``summary.json``: timings, AoI per series, availability per agent, final rewards."""
+
+    @property
+    def steps(self) -> int:
+        return int(self.summary.get("steps") or self.config.get("steps") or 0)
+
+    @property
+    def has_epochs(self) -> bool:
+        return (self.path / "epochs.parquet").is_file()
+
+    def epochs(self) -> pd.DataFrame:
+        """One row per epoch (empty for network-only runs)."""
+        if not self.has_epochs:
+            return pd.DataFrame(columns=["epoch", "seed", "step", "reward"])
+        return pd.read_parquet(self.path / "epochs.parquet")
+
+    def deliveries(self, columns: Sequence[str] | None = None) -> pd.DataFrame:
+        """One row per delivered fragment; ``columns`` reads only those."""
+        return pd.read_parquet(
+            self.path / "deliveries.parquet", columns=list(columns) if columns else None
+        )
+
+    def aoi(self) -> pd.DataFrame:
+        """The compact sawtooth table (see ``cosim.analytics``)."""
+        return pd.read_parquet(self.path / "aoi.parquet")
+
+    def aoi_summary(self) -> pd.DataFrame:
+        """Per series (receiver, origin, kind): time-average, mean peak, p99 and max age."""
+        cols = ["receiver", "origin", "kind", "mean", "peak_mean", "p99", "max"]
+        return pd.DataFrame(self.summary.get("aoi", []), columns=cols)
+
+    def availability(self) -> list[float]:
+        """Fraction of steps whose global tuple is complete, per agent."""
+        return [float(a["fraction"]) for a in self.summary.get("availability", [])]
+
+    def age_counts(
+        self, kind: str = "policy", receivers: Sequence[int] | None = None
+    ) -> np.ndarray:
+        """Steps with age a (index a), pooled over the series of ``kind`` (and ``receivers``)."""
+        df = self.aoi()
+        df = df[df["kind"].astype(str) == kind]
+        if receivers is not None:
+            df = df[df["receiver"].isin(list(receivers))]
+        return age_counts(df, self.steps)
+
+
+def age_counts(aoi: pd.DataFrame, steps: int) -> np.ndarray:
+    """``counts[a]`` = number of (series, step) pairs with age a; undefined ages are left out."""
+    seg = segments(aoi, steps)
+    if seg.empty:
+        return np.zeros(0, dtype=np.int64)
+    lo = seg["lo"].to_numpy(dtype=np.int64)
+    hi = seg["hi"].to_numpy(dtype=np.int64)
+    diff = np.zeros(int(hi.max()) + 2, dtype=np.int64)
+    np.add.at(diff, lo, 1)
+    np.add.at(diff, hi + 1, -1)
+    return np.cumsum(diff)[:-1]
+
+
+def age_stats(counts: np.ndarray, over: float = 500) -> dict[str, float]:
+    """Time-average age and P(age > over) from pooled counts (NaN if nothing arrived)."""
+    total = counts.sum()
+    if total == 0:
+        return {"mean": float("nan"), "p_over": float("nan")}
+    ages = np.arange(len(counts))
+    tail = counts[int(np.floor(over)) + 1 :].sum() if over >= 0 else total
+    return {"mean": float((ages * counts).sum() / total), "p_over": float(tail / total)}
+
+
+def ccdf_from_counts(counts: np.ndarray) -> pd.DataFrame:
+    """P(age > x) for x = 0 .. max age, from pooled counts."""
+    total = counts.sum()
+    above = total - np.cumsum(counts)
+    return pd.DataFrame({"x": np.arange(len(counts)), "p": above / total if total else above * 0.0})
+
+
+@dataclass(frozen=True)
+class Entry:
+    """One row of a sweep index."""
+
+    id: str
+    label: str
+    seed: int
+    status: str
+    config: str | None = None
+    overrides: dict[str, Any] = field(default_factory=dict)
+
+
+class Sweep:
+    """Finished runs of a sweep (or a single run) as tidy DataFrames, one row per run x ..."""
+
+    def __init__(self, path: Path, entries: list[Entry], keys: list[str]) -> None:
+        self.path = path
+        self.entries = entries
+        self.keys = keys
+        """The dotted scenario keys the sweep varies (one column each)."""
+        self._runs: dict[str, Run] = {}
+        for e in entries:
+            d = path / e.id
+            if (d / SUMMARY).is_file():
+                self._runs[e.id] = load_run(d)
+
+    @classmethod
+    def of_run(cls, run: Run, label: str | None = None) -> Sweep:
+        """A one-run sweep, so reports treat runs and sweeps alike."""
+        name = label or str(run.summary.get("name") or run.path.name)
+        seed = int(run.summary.get("seed", run.config.get("seed", 0)))
+        sw = cls.__new__(cls)
+        sw.path, sw.keys = run.path, []
+        sw.entries = [Entry(".", name, seed, "done")]
+        sw._runs = {".": run}
+        return sw
+
+    @property
+    def labels(self) -> list[str]:
+        """Config labels in sweep order (one line per label in reports)."""
+        return list(dict.fromkeys(e.label for e in self.entries))
+
+    @property
+    def missing(self) -> list[Entry]:
+        """Runs of the index without a finished directory (pending, failed, interrupted)."""
+        return [e for e in self.entries if e.id not in self._runs]
+
+    def runs(self) -> Iterator[tuple[Entry, Run]]:
+        for e in self.entries:
+            if e.id in self._runs:
+                yield e, self._runs[e.id]
+
+    def run(self, run_id: str) -> Run:
+        return self._runs[run_id]
+
+    def _ids(self, e: Entry, run: Run | None) -> dict[str, Any]:
+        row: dict[str, Any] = {"run": e.id, "label": e.label, "seed": e.seed}
+        for key in self.keys:
+            row[key] = lookup(run.config, key) if run is not None else e.overrides.get(key)
+        return row
+
+    def _tidy(self, frames: list[tuple[Entry, Run, pd.DataFrame]]) -> pd.DataFrame:
+        parts = []
+        for e, run, df in frames:
+            ids = self._ids(e, run)
+            df = df.drop(columns=[c for c in ids if c in df.columns])
+            for k, (col, value) in enumerate(ids.items()):
+                df.insert(k, col, [value] * len(df))
+            parts.append(df)
+        if not parts:
+            return pd.DataFrame(columns=["run", "label", "seed", *self.keys])
+        return pd.concat(parts, ignore_index=True)
+
+    def table(self) -> pd.DataFrame:
+        """One row per run of the index, finished or not: run, label, seed, status, keys."""
+        rows = [
+            {
+                **self._ids(e, self._runs.get(e.id)),
+                "status": "done" if e.id in self._runs else e.status,
+            }
+            for e in self.entries
+        ]
+        return pd.DataFrame(rows, columns=["run", "label", "seed", *self.keys, "status"])
+
+    def epochs(self) -> pd.DataFrame:
+        """One row per run x epoch (learning runs only)."""
+        return self._tidy([(e, r, r.epochs()) for e, r in self.runs() if r.has_epochs])
+
+    def aoi(self) -> pd.DataFrame:
+        """The runs' compact sawtooth AoI tables, stacked."""
+        return self._tidy([(e, r, r.aoi()) for e, r in self.runs()])
+
+    def aoi_summary(self) -> pd.DataFrame:
+        """Per run x series: receiver, origin, kind, mean, peak_mean, p99, max."""
+        return self._tidy([(e, r, r.aoi_summary()) for e, r in self.runs()])
+
+    def summaries(self) -> pd.DataFrame:
+        """One row per finished run: summary.json's scalar fields, steps_per_s, availability."""
+        rows = []
+        for e, r in self.runs():
+            row = self._ids(e, r)
+            row.update(
+                {k: v for k, v in r.summary.items() if isinstance(v, _SCALARS) and k not in row}
+            )
+            if row.get("steps_per_s") is None:
+                wall = r.summary.get("wall_s") or 0
+                row["steps_per_s"] = r.steps / wall if wall else float("nan")
+            avail = r.availability()
+            row["availability"] = float(np.mean(avail)) if avail else float("nan")
+            row.update({f"availability_{i}": a for i, a in enumerate(avail)})
+            rows.append(row)
+        return (
+            pd.DataFrame(rows)
+            if rows
+            else pd.DataFrame(columns=["run", "label", "seed", *self.keys])
+        )
+
+    def iter_deliveries(
+        self, columns: Sequence[str] | None = None
+    ) -> Iterator[tuple[str, pd.DataFrame]]:
+        """(run id, deliveries) one run at a time, reading only ``columns``."""
+        for e, r in self.runs():
+            yield e.id, r.deliveries(columns)
+
+    def deliveries(
+        self, columns: Sequence[str] | None = None, runs: Sequence[str] | None = None
+    ) -> pd.DataFrame:
+        """Deliveries of the chosen ``runs`` (default all), read only when asked for."""
+        chosen = [(e, r) for e, r in self.runs() if runs is None or e.id in runs]
+        return self._tidy([(e, r, r.deliveries(columns)) for e, r in chosen])
+
+
+def _read_json(path: Path) -> Any:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise ConfigError(str(path), f"cannot be read: {exc}") from None
+
+
+def load_run(path: str | Path) -> Run:
+    """A finished run directory (``summary.json`` present)."""
+    p = Path(path)
+    if not (p / SUMMARY).is_file():
+        if (p / "config.yaml").is_file():
+            raise ConfigError(str(p), f"is an unfinished run (no {SUMMARY}); run it again")
+        raise _not_results(p)
+    cfg_path = p / "config.yaml"
+    config = yaml.safe_load(cfg_path.read_text()) if cfg_path.is_file() else {}
+    return Run(p, config or {}, _read_json(p / SUMMARY))
+
+
+def load_sweep(path: str | Path) -> Sweep:
+    """A sweep directory (``sweep.json`` present); unfinished runs are listed in ``missing``."""
+    p = Path(path)
+    if not (p / INDEX).is_file():
+        raise _not_results(p)
+    index = _read_json(p / INDEX)
+    try:
+        entries = [
+            Entry(
+                r["id"],
+                r["label"],
+                int(r["seed"]),
+                r.get("status", "pending"),
+                r.get("config"),
+                r.get("overrides") or {},
+            )
+            for r in index["runs"]
+        ]
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ConfigError(str(p / INDEX), f"is not a sweep index ({exc})") from None
+    return Sweep(p, entries, list(index.get("keys", [])))
+
+
+def load(path: str | Path) -> Run | Sweep:
+    """A run or a sweep directory, whichever ``path`` is."""
+    p = Path(path)
+    return load_sweep(p) if (p / INDEX).is_file() else load_run(p)
+
+
+def _not_results(p: Path) -> ConfigError:
+    if not p.exists():
+        return ConfigError(str(p), "not found")
+    return ConfigError(str(p), f"is not a run or sweep directory (no {SUMMARY} or {INDEX})")
+
+
+__all__ = [
+    "Entry",
+    "Run",
+    "Sweep",
+    "age_counts",
+    "age_stats",
+    "ccdf_from_counts",
+    "load",
+    "load_run",
+    "load_sweep",
+    "lookup",
+]

@@ -1,0 +1,558 @@
+"""Sweeps: every combination of named configs, a grid over dotted keys, and seeds.
+
+A scenario's ``sweep`` section, e.g. the paper's Experiment 2 (centralized 3DPG beside a
+grid over the channel access probability)::
+
+    sweep:
+      seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]
+      grid: {network.channel.p: [0.3679, 0.1353, 0.0498, 0.0183]}
+      configs:
+        - {label: centralized, set: {network.channel: {kind: ideal}}, with_grid: false}
+        - {label: 3dpg}
+
+Runs are (configs, or one unnamed) x product(grid) x seeds; each has its own directory
+``OUT/<group>/seed_<s>`` (``group`` = config label and grid values, e.g.
+``3dpg,p=0.0183``) holding the resolved ``config.yaml`` and the run's results, with
+``summary.json`` written last as the completion mark. ``OUT/sweep.json`` indexes the runs
+(id, label, overrides, seed, status) and is rewritten atomically after every run. Running
+the same command again skips finished runs and redoes partial ones: a partial learning
+run that left a checkpoint (``train.checkpoint_every``) continues from it, bit-identically;
+any other partial directory is deleted and run again.
+
+Every combination is validated before anything runs, so a typo in a grid key is one error
+line, not a failed run hours later. Backends share one code path, a
+``concurrent.futures.Executor``: a local spawn process pool (``--workers N``; 0 runs in this
+process, for debugging) or a Dask cluster (``Client(address).get_executor()``; its workers
+must import ``cosim`` and see OUT on shared storage; ``--workers`` is then the cluster's
+business). Parallel learning runs use one torch/BLAS thread each.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import contextlib
+import copy
+import hashlib
+import itertools
+import json
+import os
+import re
+import shutil
+import sys
+import traceback
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from cosim.configload import ConfigError, apply_override, build, to_dict
+from cosim.outputs import write_json, write_text
+from cosim.progress import Progress
+from cosim.runner import run_to_dir
+from cosim.scenario import Scenario, dump_scenario, read_yaml, scenario_from_dict, with_overrides
+
+INDEX = "sweep.json"
+_KEY = re.compile(r"[A-Za-z_]\w*(\.[A-Za-z_]\w*)*")
+_UNSAFE = re.compile(r"[^A-Za-z0-9._=,+^-]+")
+_MAX_NAME = 100
+
+
+def _check_key(key: str, where: str) -> None:
+    if not _KEY.fullmatch(key):
+        raise ValueError(f"{where}: not a dotted scenario key like network.channel.p")
+    if key == "seed":
+        raise ValueError(f"{where}: seeds are set by sweep.seeds")
+    if key.split(".")[0] == "sweep":
+        raise ValueError(f"{where}: a sweep cannot vary its own sweep section")
+
+
+@dataclass(frozen=True)
+class ConfigEntry:
+    """A named override set, e.g. the paper's "centralized" run beside a grid over p."""
+
+    label: str = field(metadata={"doc": "name of this config in run ids and reports"})
+    set: dict[str, Any] = field(
+        default_factory=dict,
+        metadata={"doc": "dotted scenario key -> value, applied before the grid"},
+    )
+    with_grid: bool = field(
+        default=True, metadata={"doc": "cross with sweep.grid (false: once per seed, beside it)"}
+    )
+
+    def __post_init__(self) -> None:
+        if not _sanitise(self.label):
+            raise ValueError(f"label: must contain a letter or digit, got {self.label!r}")
+        for key in self.set:
+            _check_key(key, f"set.{key}")
+
+
+@dataclass(frozen=True)
+class SweepConfig:
+    """What ``cosim sweep`` runs: configs x product(grid) x seeds."""
+
+    seeds: tuple[int, ...] = field(
+        default=(0,), metadata={"doc": "root seeds; every config runs each"}
+    )
+    grid: dict[str, list[Any]] = field(
+        default_factory=dict, metadata={"doc": "dotted scenario key -> values (cartesian product)"}
+    )
+    configs: tuple[ConfigEntry, ...] = field(
+        default=(), metadata={"doc": "named override sets (default: one unnamed config)"}
+    )
+
+    def __post_init__(self) -> None:
+        if not self.seeds:
+            raise ValueError("seeds: must list at least one seed")
+        for k, s in enumerate(self.seeds):
+            if s < 0:
+                raise ValueError(f"seeds[{k}]: must be >= 0, got {s}")
+        if len(set(self.seeds)) != len(self.seeds):
+            raise ValueError("seeds: each seed may appear once")
+        for key, values in self.grid.items():
+            _check_key(key, f"grid.{key}")
+            if not values:
+                raise ValueError(f"grid.{key}: must list at least one value")
+        labels: dict[str, int] = {}
+        for k, entry in enumerate(self.configs):
+            if entry.label in labels:
+                raise ValueError(
+                    f"configs[{k}].label: {entry.label!r} is also configs[{labels[entry.label]}]"
+                )
+            labels[entry.label] = k
+            if entry.with_grid:
+                for key in entry.set:
+                    if key in self.grid:
+                        raise ValueError(f"configs[{k}].set.{key}: is also a grid key")
+
+
+# ---------------------------------------------------------------------------- planning
+@dataclass(frozen=True)
+class RunSpec:
+    """One run of a sweep: where it goes and the raw scenario data that builds it."""
+
+    id: str
+    """``<label>/seed_<s>``: the run's directory under OUT."""
+    label: str
+    """The group across seeds (config label and grid values): one line in the report."""
+    config: str | None
+    """The ``ConfigEntry`` label, if any."""
+    overrides: dict[str, Any]
+    """Dotted key -> value: the config's set, then the grid values."""
+    seed: int
+    data: dict[str, Any]
+    """Raw scenario data with the overrides and seed applied and the sweep section removed."""
+
+
+def _sanitise(text: str) -> str:
+    return _UNSAFE.sub("_", text).strip("._")
+
+
+def _fmt(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int | float | str):
+        return str(value)
+    return json.dumps(value, separators=(",", ":"), sort_keys=True, default=str)
+
+
+def _digest(obj: Any) -> str:
+    return hashlib.sha1(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()[:8]
+
+
+def _short_names(keys: Sequence[str]) -> dict[str, str]:
+    """The shortest dotted suffix that tells grid keys apart (``network.channel.p`` -> ``p``)."""
+    out = {}
+    for key in keys:
+        parts = key.split(".")
+        for n in range(1, len(parts) + 1):
+            suffix = ".".join(parts[-n:])
+            if sum(1 for k in keys if k == suffix or k.endswith("." + suffix)) == 1:
+                out[key] = suffix
+                break
+        else:
+            out[key] = key
+    return out
+
+
+def _apply(base: dict[str, Any], overrides: dict[str, Any], seed: int) -> dict[str, Any]:
+    data = copy.deepcopy(base)
+    for key, value in overrides.items():
+        apply_override(data, key.split("."), copy.deepcopy(value))
+    data["seed"] = seed
+    return data
+
+
+def _blame(exc: ConfigError, where: dict[str, str], label: str) -> ConfigError:
+    """Point a build error at the sweep key that most likely caused it (longest shared prefix)."""
+    if exc.path in where:
+        return ConfigError(where[exc.path], exc.problem)
+    err = re.sub(r"\[\d+\]", "", exc.path).split(".")
+
+    def shared(key: str) -> int:
+        n = 0
+        for a, b in zip(key.split("."), err, strict=False):
+            if a != b:
+                break
+            n += 1
+        return n
+
+    best = max(where, key=shared, default=None)
+    if best is not None and shared(best) > 0:
+        return ConfigError(where[best], f"{exc.problem} (at {exc.path})")
+    return ConfigError(exc.path, f"{exc.problem} (in sweep run {label})")
+
+
+def plan(data: dict[str, Any], cfg: SweepConfig) -> list[RunSpec]:
+    """Every run of the sweep, each combination validated as a Scenario before anything runs."""
+    base = {k: v for k, v in data.items() if k != "sweep"}
+    keys = list(cfg.grid)
+    short = _short_names(keys)
+    combos = list(itertools.product(*cfg.grid.values()))
+    groups: list[tuple[str, str | None, dict[str, Any], dict[str, str]]] = []
+    entries: Sequence[tuple[int, ConfigEntry | None]] = list(enumerate(cfg.configs)) or [(0, None)]
+    for k, entry in entries:
+        for combo in combos if entry is None or entry.with_grid else [()]:
+            grid_vals = dict(zip(keys, combo, strict=False)) if combo else {}
+            parts = [entry.label] if entry else []
+            parts += [f"{short[key]}={_fmt(v)}" for key, v in grid_vals.items()]
+            label = _sanitise(",".join(parts)) or _sanitise(str(base.get("name", ""))) or "run"
+            where = {key: f"sweep.configs[{k}].set.{key}" for key in (entry.set if entry else {})}
+            where.update({key: f"sweep.grid.{key}" for key in grid_vals})
+            overrides = {**(entry.set if entry else {}), **grid_vals}
+            groups.append((label, entry.label if entry else None, overrides, where))
+    labels = _unique_labels([(g[0], {"config": g[1], "set": g[2]}) for g in groups])
+    specs = []
+    for (_, config, overrides, where), label in zip(groups, labels, strict=True):
+        first = _apply(base, overrides, cfg.seeds[0])
+        try:
+            scenario_from_dict(first)
+        except ConfigError as exc:
+            raise _blame(exc, where, label) from None
+        for seed in cfg.seeds:
+            data_s = first if seed == cfg.seeds[0] else {**first, "seed": seed}
+            specs.append(RunSpec(f"{label}/seed_{seed}", label, config, overrides, seed, data_s))
+    return specs
+
+
+def _unique_labels(groups: list[tuple[str, dict[str, Any]]]) -> list[str]:
+    """Labels that collide (or are too long for a directory name) get a digest of what made them."""
+    counts: dict[str, int] = {}
+    for label, _ in groups:
+        counts[label] = counts.get(label, 0) + 1
+    out = []
+    for label, origin in groups:
+        if counts[label] > 1 or len(label) > _MAX_NAME:
+            label = f"{label[: _MAX_NAME - 9]}~{_digest(origin)}"
+        out.append(label)
+    return out
+
+
+def _leaves(key: str, value: Any) -> Iterator[str]:
+    if isinstance(value, dict) and value:
+        for k, v in value.items():
+            yield from _leaves(f"{key}.{k}", v)
+    else:
+        yield key
+
+
+def varied_keys(cfg: SweepConfig) -> list[str]:
+    """The dotted leaf keys a sweep changes (config sets first, then the grid): report columns."""
+    keys: dict[str, None] = {}
+    for entry in cfg.configs:
+        for key, value in entry.set.items():
+            keys.update(dict.fromkeys(_leaves(key, value)))
+    for key, values in cfg.grid.items():
+        for value in values:
+            keys.update(dict.fromkeys(_leaves(key, value)))
+    return list(keys)
+
+
+# ---------------------------------------------------------------------------- running
+@dataclass
+class SweepResult:
+    """What a sweep did; ``failed`` holds (run id, message, is_user_error)."""
+
+    out: Path
+    runs: int
+    skipped: int
+    ran: int
+    failed: list[tuple[str, str, bool]] = field(default_factory=list)
+
+    @property
+    def exit_code(self) -> int:
+        if not self.failed:
+            return 0
+        return 2 if all(user for _, _, user in self.failed) else 1
+
+    def line(self) -> str:
+        return (
+            f"sweep: {self.runs} runs ({self.skipped} already done, {self.ran} ran, "
+            f"{len(self.failed)} failed) in {self.out}/"
+        )
+
+
+def _one_thread() -> None:
+    """Parallel runs share the cores: one BLAS/torch thread each (torch reads these at import)."""
+    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
+    torch = sys.modules.get("torch")
+    if torch is not None:
+        torch.set_num_threads(1)
+
+
+def _has_checkpoint(learning: bool, d: Path) -> bool:
+    """Whether a partial learning run left a checkpoint (then it continues from there)."""
+    from cosim.lockstep import CHECKPOINT
+
+    return learning and (d / CHECKPOINT).is_file()
+
+
+def _run_or_continue(sc: Scenario, out: Path) -> dict[str, Any]:
+    if _has_checkpoint(sc.learning, out):
+        try:
+            return run_to_dir(sc, out, resume=True, progress=False)
+        except ConfigError:  # a checkpoint of another config: start over
+            shutil.rmtree(out)
+    return run_to_dir(sc, out, progress=False)
+
+
+def _run_one(data: dict[str, Any], path: str, one_thread: bool) -> dict[str, Any]:
+    """Worker entry point (module level, so spawn and Dask can pickle it).
+
+    Returns a plain dict rather than raising, so no exception has to survive pickling.
+    """
+    out = Path(path)
+    try:
+        sc = scenario_from_dict(data)
+        if one_thread and sc.learning:
+            _one_thread()
+        summary = _run_or_continue(sc, out)
+    except ConfigError as exc:
+        return {"ok": False, "error": str(exc), "user": True}
+    except Exception as exc:
+        with contextlib.suppress(OSError):
+            write_text(out / "error.txt", traceback.format_exc())
+        return {
+            "ok": False,
+            "error": f"{type(exc).__name__}: {exc} (traceback in {out}/error.txt)",
+            "user": False,
+        }
+    return {"ok": True, "wall_s": summary.get("wall_s")}
+
+
+class _InlineExecutor(cf.Executor):
+    """``--workers 0``: run each task in this process when submitted (debugging, tests)."""
+
+    def submit(self, fn, /, *args, **kwargs):  # type: ignore[no-untyped-def, override]
+        fut: cf.Future[Any] = cf.Future()
+        try:
+            fut.set_result(fn(*args, **kwargs))
+        except Exception as exc:
+            fut.set_exception(exc)
+        return fut
+
+
+def _dask_client(scheduler: str) -> Any:
+    try:
+        from distributed import Client
+    except ImportError:
+        raise ConfigError(
+            "--backend", "dask needs the distributed package: pip install 'cosim-3dpg[dask]'"
+        ) from None
+    try:
+        return Client(scheduler, timeout=20)
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise ConfigError("--scheduler", f"cannot connect to {scheduler}: {exc}") from None
+
+
+@contextlib.contextmanager
+def _executor(
+    backend: str, workers: int, client: Any, n_tasks: int
+) -> Iterator[tuple[cf.Executor, bool]]:
+    """The executor and whether its runs share cores (then one thread each)."""
+    if backend == "dask":
+        yield client.get_executor(), True
+    elif workers == 0:
+        yield _InlineExecutor(), False
+    else:
+        import multiprocessing
+
+        n = max(1, min(workers, n_tasks))
+        ex = cf.ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("spawn"))
+        try:
+            yield ex, n > 1
+        except BaseException:
+            _stop(ex)
+            raise
+        ex.shutdown(wait=True)
+
+
+def _stop(ex: cf.ProcessPoolExecutor) -> None:
+    """Ctrl-C: drop the queued runs and end the running ones now, rather than letting each
+    worker finish the runs already handed to it (their partial dirs are redone next time)."""
+    procs = list((getattr(ex, "_processes", None) or {}).values())  # public only in 3.14+
+    ex.shutdown(wait=False, cancel_futures=True)
+    for proc in procs:
+        proc.terminate()
+    for proc in procs:
+        proc.join(timeout=10)
+
+
+def _resolved(sc: Scenario) -> Any:
+    return yaml.safe_load(dump_scenario(sc))
+
+
+def _scan(specs: list[RunSpec], out: Path) -> tuple[list[RunSpec], set[str]]:
+    """Finished runs are kept (if their config matches); partial ones without a checkpoint
+    are deleted."""
+    todo, done = [], set()
+    for spec in specs:
+        d = out / spec.id
+        if (d / "summary.json").is_file():
+            stored = (
+                yaml.safe_load((d / "config.yaml").read_text())
+                if (d / "config.yaml").is_file()
+                else None
+            )
+            if stored != _resolved(scenario_from_dict(spec.data)):
+                raise ConfigError(
+                    str(d),
+                    "holds a finished run of a different config; use another --out or delete it",
+                )
+            done.add(spec.id)
+            continue
+        if d.exists():
+            if not d.is_dir():
+                raise ConfigError(str(d), "exists and is not a directory")
+            if not (out / INDEX).is_file():
+                raise ConfigError(
+                    str(d), f"exists but is not a finished run and {out} has no {INDEX}"
+                )
+            if not _has_checkpoint(spec.data.get("learner") is not None, d):
+                shutil.rmtree(d)
+        todo.append(spec)
+    return todo, done
+
+
+def _index(
+    file: Path,
+    overrides: list[str],
+    cfg: SweepConfig,
+    specs: list[RunSpec],
+    status: dict[str, str],
+    errors: dict[str, str],
+) -> dict[str, Any]:
+    runs = []
+    for s in specs:
+        row: dict[str, Any] = {
+            "id": s.id,
+            "label": s.label,
+            "config": s.config,
+            "overrides": s.overrides,
+            "seed": s.seed,
+            "status": status[s.id],
+        }
+        if s.id in errors:
+            row["error"] = errors[s.id]
+        runs.append(row)
+    return {
+        "scenario": str(file),
+        "overrides": overrides,
+        "sweep": to_dict(cfg),
+        "keys": varied_keys(cfg),
+        "runs": runs,
+    }
+
+
+def _outcome(fut: cf.Future[dict[str, Any]]) -> dict[str, Any]:
+    try:
+        return fut.result()
+    except Exception as exc:  # the worker itself died (e.g. killed for memory)
+        return {"ok": False, "error": f"{type(exc).__name__}: {exc}", "user": False}
+
+
+def _record(
+    run_id: str,
+    res: dict[str, Any],
+    result: SweepResult,
+    status: dict[str, str],
+    errors: dict[str, str],
+) -> None:
+    result.ran += 1
+    if res["ok"]:
+        status[run_id] = "done"
+        return
+    status[run_id] = "failed"
+    errors[run_id] = res["error"]
+    result.failed.append((run_id, res["error"], bool(res["user"])))
+
+
+def run_sweep(
+    file: Path,
+    out: Path,
+    overrides: Sequence[str] = (),
+    workers: int = 1,
+    backend: str = "local",
+    scheduler: str | None = None,
+    progress: bool | None = None,
+) -> SweepResult:
+    """Run every combination of ``file``'s sweep section into ``out`` (resumable)."""
+    overrides = list(overrides)
+    data = with_overrides(read_yaml(file), overrides)
+    if data.get("sweep") is None:
+        raise ConfigError("sweep", "is required for cosim sweep (e.g. sweep: {seeds: [0, 1, 2]})")
+    if backend not in ("local", "dask"):
+        raise ConfigError("--backend", f"must be local or dask, got {backend!r}")
+    if workers < 0:
+        raise ConfigError("--workers", f"must be >= 0, got {workers}")
+    if backend == "dask" and not scheduler:
+        raise ConfigError("--scheduler", "is required with --backend dask (e.g. tcp://host:8786)")
+    cfg = build(SweepConfig, data["sweep"], "sweep")
+    specs = plan(data, cfg)
+    if out.exists() and not out.is_dir():
+        raise ConfigError("--out", f"{out} exists and is not a directory")
+    todo, done = _scan(specs, out)
+    client = _dask_client(scheduler) if backend == "dask" and todo and scheduler else None
+    status = {s.id: ("done" if s.id in done else "pending") for s in specs}
+    errors: dict[str, str] = {}
+    out.mkdir(parents=True, exist_ok=True)
+
+    def save() -> None:
+        write_json(out / INDEX, _index(file, overrides, cfg, specs, status, errors))
+
+    save()
+    result = SweepResult(out, len(specs), len(done), 0)
+    if not todo:
+        return result
+    try:
+        with (
+            _executor(backend, workers, client, len(todo)) as (ex, one_thread),
+            Progress(len(todo), "sweep", enabled=progress) as bar,
+        ):
+            futures = {ex.submit(_run_one, s.data, str(out / s.id), one_thread): s for s in todo}
+            try:
+                for fut in cf.as_completed(futures):
+                    _record(futures[fut].id, _outcome(fut), result, status, errors)
+                    save()
+                    bar.update(result.ran, f"{len(result.failed)} failed" if result.failed else "")
+            except BaseException:  # Ctrl-C: drop the queued runs; sweep.json says what is left
+                for fut in futures:
+                    fut.cancel()
+                raise
+    finally:
+        if client is not None:
+            client.close()
+    return result
+
+
+__all__ = [
+    "ConfigEntry",
+    "RunSpec",
+    "SweepConfig",
+    "SweepResult",
+    "plan",
+    "run_sweep",
+    "varied_keys",
+]

@@ -1,0 +1,173 @@
+"""cosim report: every promised figure and table, numbers that match the runs, clean errors."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import yaml
+
+from cosim.analytics import expand
+from cosim.report import write_report
+from cosim.sweep import run_sweep
+
+PNG = b"\x89PNG\r\n\x1a\n"
+FIGURES = ["reward", "eval_reward", "aoi_snapshot", "aoi_ccdf", "availability", "speed"]
+LEARN = {
+    "traffic": None,
+    "task": {"kind": "spread"},
+    "learner": {"kind": "random"},
+    "train": {"eval_every": 5, "eval_episodes": 1},
+    "steps": 500,  # learning runs cost more; the network-only ones need length for AoI > 500
+}
+SCENARIO = {
+    "name": "rep",
+    "steps": 1500,
+    "network": {
+        "topology": {"kind": "full", "n_agents": 2},
+        "channel": {"kind": "bernoulli", "p": 0.3},
+    },
+    "traffic": {},
+    "sweep": {
+        "seeds": [0, 1],
+        "grid": {"network.channel.p": [0.3679, 0.0183]},
+        "configs": [
+            {"label": "random", "with_grid": False, "set": LEARN},
+            {"label": "net"},
+        ],
+    },
+}
+
+
+def _sweep(tmp: Path, data: dict) -> Path:
+    (tmp / "s.yaml").write_text(yaml.safe_dump(data))
+    res = run_sweep(tmp / "s.yaml", tmp / "out", workers=0, progress=False)
+    assert res.exit_code == 0, res.failed
+    return tmp / "out"
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    out = _sweep(tmp_path_factory.mktemp("rep"), SCENARIO)
+    return out, write_report(out)
+
+
+def _runs(out: Path, label: str) -> list[Path]:
+    return sorted(
+        p.parent for p in out.glob("*/seed_*/summary.json") if p.parent.parent.name == label
+    )
+
+
+def _png(path: Path) -> None:
+    assert path.is_file() and path.stat().st_size > 2000, path
+    assert path.read_bytes()[:8] == PNG
+
+
+def test_every_figure_and_table_is_written(report: tuple[Path, Path]) -> None:
+    out, rep = report
+    assert rep == out / "report"
+    for name in FIGURES:
+        _png(rep / f"{name}.png")
+    md = (rep / "report.md").read_text()
+    for name in FIGURES:
+        assert f"]({name}.png)" in md
+    assert "skipped" not in md
+    table = pd.read_csv(rep / "summary.csv")
+    assert list(table["label"]) == ["random", "net,p=0.3679", "net,p=0.0183"]
+    assert len(pd.read_csv(rep / "runs.csv")) == 6
+
+
+def test_table_numbers_match_the_runs(report: tuple[Path, Path]) -> None:
+    out, rep = report
+    table = pd.read_csv(rep / "summary.csv").set_index("label")
+    md = (rep / "report.md").read_text()
+    for label in table.index:
+        dirs = _runs(out, label)
+        row = table.loc[label]
+        summaries = [json.loads((d / "summary.json").read_text()) for d in dirs]
+        assert row["n_seeds"] == len(dirs) == 2
+        avail = np.mean([[a["fraction"] for a in s["availability"]] for s in summaries])
+        assert row["availability"] == pytest.approx(avail)
+        assert row["wall_s"] == pytest.approx(np.mean([s["wall_s"] for s in summaries]))
+        speed = [s.get("steps_per_s") or s["steps"] / s["wall_s"] for s in summaries]
+        assert row["steps_per_s"] == pytest.approx(np.mean(speed))
+        ages = []
+        for d in dirs:
+            aoi = pd.read_parquet(d / "aoi.parquet")
+            a = expand(aoi[aoi["kind"] == "policy"], summaries[0]["steps"]).to_numpy().ravel()
+            ages.append(a[~np.isnan(a)])
+        pooled = np.concatenate(ages)
+        if label == "random":  # 0 policy parameters: nothing to deliver, no policy age
+            assert pooled.size == 0 and np.isnan(row["policy_aoi_mean"])
+            epochs = [pd.read_parquet(d / "epochs.parquet") for d in dirs]
+            window = max(1, min(25, len(epochs[0]) // 10))
+            assert f"last {window} epochs" in md
+            finals = [e.sort_values("epoch")["reward"].tail(window).mean() for e in epochs]
+            assert row["final_train_reward"] == pytest.approx(np.mean(finals))
+            assert row["final_train_reward_std"] == pytest.approx(np.std(finals, ddof=1))
+            evals = [s["final_eval_reward"] for s in summaries]
+            assert row["final_eval_reward"] == pytest.approx(np.mean(evals))
+            assert f"{np.mean(finals):.4f} ± {np.std(finals, ddof=1):.4f}" in md
+        else:
+            assert np.isnan(row["final_train_reward"]) and np.isnan(row["final_eval_reward"])
+            assert row["policy_aoi_mean"] == pytest.approx(pooled.mean())
+            assert row["p_policy_aoi_gt_500"] == pytest.approx((pooled > 500).mean())
+            assert (
+                f"| {label} | 2 | – | – | {pooled.mean():.1f} | {(pooled > 500).mean():.4f} |" in md
+            )
+    assert table.loc["net,p=0.0183", "p_policy_aoi_gt_500"] > 0  # the threshold is exercised
+    assert table.loc["net,p=0.0183", "network.channel.p"] == 0.0183
+
+
+def test_network_only_sweep_skips_reward_figures(tmp_path: Path) -> None:
+    data = {
+        **SCENARIO,
+        "steps": 300,
+        "sweep": {"seeds": [0], "grid": {"network.channel.p": [0.3, 0.1]}},
+    }
+    rep = write_report(_sweep(tmp_path, data), tmp_path / "rep")
+    md = (rep / "report.md").read_text()
+    assert "**Reward per epoch**: skipped: no run has epochs.parquet" in md
+    assert "**Eval reward**: skipped" in md
+    assert not (rep / "reward.png").exists() and not (rep / "eval_reward.png").exists()
+    for name in ("aoi_snapshot", "aoi_ccdf", "availability", "speed"):
+        _png(rep / f"{name}.png")
+    assert "| p=0.3 | 1 | – | – |" in md
+
+
+def test_report_of_a_single_run(report: tuple[Path, Path], tmp_path: Path) -> None:
+    out, _ = report
+    rep = write_report(out / "random/seed_1", tmp_path / "one")
+    assert rep == tmp_path / "one"
+    table = pd.read_csv(rep / "summary.csv")
+    assert list(table["label"]) == ["rep"] and table["n_seeds"].item() == 1
+    assert np.isnan(table["final_train_reward_std"].item())
+    _png(rep / "reward.png")
+    assert "**Policy AoI CCDF**: skipped" in (rep / "report.md").read_text()
+
+
+def _cli(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "cosim", *args], capture_output=True, text=True, timeout=120
+    )
+
+
+def test_cli_report_on_a_directory_that_is_not_a_run(tmp_path: Path) -> None:
+    (tmp_path / "x.txt").write_text("x")
+    res = _cli("report", str(tmp_path))
+    assert res.returncode == 2
+    assert res.stderr.strip().splitlines() == [
+        f"error: {tmp_path}: is not a run or sweep directory (no summary.json or sweep.json)"
+    ]
+    (tmp_path / "config.yaml").write_text("steps: 1\n")
+    res = _cli("report", str(tmp_path))
+    assert res.returncode == 2 and "Traceback" not in res.stderr
+    assert res.stderr.strip().splitlines() == [
+        f"error: {tmp_path}: is an unfinished run (no summary.json); run it again"
+    ]
+    assert not (tmp_path / "report").exists()
