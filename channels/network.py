@@ -14,8 +14,10 @@ event that reads the network (see ``Network.flush``).
 
 from __future__ import annotations
 
+import gc
 from collections import deque
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
@@ -31,6 +33,20 @@ from channels.topology import neighbours
 
 ACT, SEND, DELIVER, TRAIN = 0, 1, 2, 3
 PHASES = 4
+
+
+@contextmanager
+def no_gc() -> Iterator[None]:
+    """Pause the cyclic garbage collector: the simulation allocates many small acyclic
+    tuples, and collector passes over the growing record lists cost about a fifth of the
+    run time. Reference counting still frees everything; the previous state is restored."""
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
 
 
 class DeliveryLog:
@@ -269,8 +285,9 @@ class Network:
     # ------------------------------------------------------------------ driving
     def run_slots(self, end_slot: int) -> None:
         """Advance the kernel to the end of slot ``end_slot - 1`` (network-only runs)."""
-        self.env.run(until=PHASES * end_slot)
-        self.flush(end_slot)
+        with no_gc():
+            self.env.run(until=PHASES * end_slot)
+            self.flush(end_slot)
 
     def availability(self, steps: int) -> list[float]:
         """Fraction of steps whose global tuple is complete at each agent."""
