@@ -167,8 +167,8 @@ class RoutingConfig:
     relay_order: str = field(
         default="freshest",
         metadata=_doc(
-            "which origin's relayed item goes first: newest, earliest arrival, or in turn",
-            choices=("freshest", "fifo", "round_robin"),
+            "which origin's relayed item goes first (see Node._pick)",
+            choices=("freshest", "fifo", "newest_version", "round_robin"),
         ),
     )
     relay_share: float = field(

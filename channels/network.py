@@ -180,14 +180,14 @@ class Network:
         gap = self.channel.gap
         k = self.k
         budget = self.budget
-        pending = self.pending
+        pending, due = self.pending, self.due
         payload = self.policy_payload
         while True:
             t = self.next_access[i]
             if t >= self.end_slot:
                 return
             yield env.timeout(PHASES * t + SEND - env.now)
-            if pending and pending[0][0] < t:
+            if (pending and pending[0][0] < t) or (due and due[0][0] < t):
                 self.flush(t)
             if not (self._has_outages and self._down(i, t)):
                 pkts = node.select(t // k, budget, payload)

@@ -68,7 +68,6 @@ class Node:
         # routing
         self.flooding = routing.kind == "flooding"
         self.relay_order = routing.relay_order
-        self.relay_freshest = routing.relay_order == "freshest"
         self.relay_share = routing.relay_share
         self.relay_from = relay_from
         self.relay_max_age = routing.relay_max_age
@@ -86,6 +85,7 @@ class Node:
         self.last_relayed = nid
         self.last_relayed_data = nid
         self.relay_data: dict[int, IntervalSet] = {}
+        self.relay_stamps: dict[int, list[int]] = {}  # origin -> [first, last arrival, newest]
         self.relay_hops: dict[int, int] = {}
         self.arrivals = 0
         # knowledge
@@ -220,12 +220,17 @@ class Node:
             if not own_ok and not relay_ok:
                 return None
             if relay_ok and (not own_ok or self._prefer_relay(self.counts[0], self.counts[1])):
-                unit = self._pick(self.relay_pol, lambda e: e[0], lambda e: e[2])
+                stamps = {j: [e[2], e[2], e[0]] for j, e in self.relay_pol.items()}
+                unit = self._pick(stamps, self.last_relayed)
+                if self.frag_bits_of[unit][0] > room:
+                    return _FULL
                 v, snap, _arrival, hops = self.relay_pol.pop(unit)
                 self.relay_tx = [unit, v, 0, snap, hops + 1]
                 self.last_relayed = unit
                 self.counts[1] += 1
             else:
+                if self.frag_bits[0] > room:  # snapshot only when the first fragment leaves
+                    return _FULL
                 unit = -1
                 self.counts[0] += 1
             self.pol_unit = unit
@@ -261,16 +266,24 @@ class Node:
         self.relay_tx[2] = f + 1  # type: ignore[index]
         return pkt, False
 
-    def _pick(
-        self, pending: dict[int, Any], fresh: Callable[[Any], int], arrival: Callable[[Any], int]
-    ) -> int:
-        """Which origin's relayed item goes next, by the routing's ``relay_order``."""
-        if self.relay_order == "freshest":
-            return max(pending, key=lambda j: (fresh(pending[j]), -j))
-        if self.relay_order == "fifo":
-            return min(pending, key=lambda j: (arrival(pending[j]), j))
-        last = self.last_relayed
-        return min(pending, key=lambda j: ((j - last - 1) % self.n, j))
+    def _pick(self, stamps: dict[int, list[int]], last: int) -> int:
+        """Which origin's relayed item goes next, by ``routing.relay_order``.
+
+        ``stamps[j] = [first arrival, last arrival, newest version or step]`` of what waits
+        for origin j. ``freshest`` takes the most recent arrival (a newer version of an
+        origin replaces the older one and counts as a new arrival, so no origin starves),
+        ``fifo`` the earliest, ``newest_version`` the highest version/step (near origins
+        win; far ones can starve), ``round_robin`` the origins in turn after ``last``.
+        """
+        order = self.relay_order
+        if order == "freshest":
+            return max(stamps, key=lambda j: stamps[j][1])
+        if order == "fifo":
+            return min(stamps, key=lambda j: stamps[j][0])
+        if order == "newest_version":
+            return max(stamps, key=lambda j: (stamps[j][2], -j))
+        n = self.n
+        return min(stamps, key=lambda j: (j - last - 1) % n)
 
     def _data_packet(self, step: int, room: float, limit: int) -> Packet | str | None:
         own_ok = bool(self.own_queue)
@@ -282,7 +295,7 @@ class Node:
         ):
             pending = self.relay_data[origin]
             hops = self.relay_hops.get(origin, 1) + 1
-            newest = self.relay_order != "fifo"
+            newest = self.relay_order != "fifo"  # within an origin: newest steps first
             relay = True
         else:
             origin, pending, hops, newest, relay = (
@@ -305,6 +318,9 @@ class Node:
             self.last_relayed_data = origin
             if not pending:
                 del self.relay_data[origin]
+                del self.relay_stamps[origin]
+            else:
+                self.relay_stamps[origin][2] = pending._b[-1] - 1
         else:
             self.counts[2] += b - a
         return Packet(DATA, origin, a, 0, b - a, self.header + (b - a) * tb, hops)
@@ -313,29 +329,17 @@ class Node:
         """The origin whose relayed tuples go next (stale ones are dropped on the way)."""
         rd = self.relay_data
         lo = step - self.relay_max_age
+        for j in [j for j, pending in rd.items() if pending._b[-1] <= lo]:
+            del rd[j]
+            del self.relay_stamps[j]
         while rd:
-            best, key = -1, 0
-            if self.relay_freshest:
-                for j, pending in rd.items():
-                    top = pending._b[-1]
-                    if best < 0 or top > key:
-                        best, key = j, top
-                if key <= lo:  # the freshest is stale, so all are
-                    rd.clear()
-                    return None
-            elif self.relay_order == "fifo":
-                for j, pending in rd.items():
-                    bottom = pending._a[0]
-                    if best < 0 or bottom < key:
-                        best, key = j, bottom
-            else:
-                last, n = self.last_relayed_data, self.n
-                best = min(rd, key=lambda j: ((j - last - 1) % n, j))
+            best = self._pick(self.relay_stamps, self.last_relayed_data)
             pending = rd[best]
             pending.discard_below(lo)
             if pending:
                 return best
             del rd[best]
+            del self.relay_stamps[best]
         return None
 
     # ------------------------------------------------------------------ receiving
@@ -387,10 +391,15 @@ class Node:
         if have.n_runs() > 64:
             have.discard_below(lo)
         if relay:
+            self.arrivals += 1
             pending = self.relay_data.get(j)
             if pending is None:
                 pending = self.relay_data[j] = IntervalSet()
+                self.relay_stamps[j] = [self.arrivals, self.arrivals, -1]
             pending.update(new)
+            stamp = self.relay_stamps[j]
+            stamp[1] = self.arrivals
+            stamp[2] = pending._b[-1] - 1
             self.relay_hops[j] = pkt.hops
         newest = new[-1][1] - 1
         if newest > self.data_max[j]:

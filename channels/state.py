@@ -62,6 +62,7 @@ def node_state(node: Node, pay: _Payloads) -> dict[str, Any]:
     st["last_relayed"] = node.last_relayed
     st["last_relayed_data"] = node.last_relayed_data
     st["relay_data"] = [[j, s.to_state()] for j, s in sorted(node.relay_data.items())]
+    st["relay_stamps"] = sorted([j, *v] for j, v in node.relay_stamps.items())
     st["relay_hops"] = sorted(node.relay_hops.items())
     st["pol_partial"] = [[j, v[0], v[1]] for j, v in sorted(node.pol_partial.items())]
     st["data_have"] = [s.to_state() for s in node.data_have]
@@ -89,6 +90,7 @@ def load_node_state(node: Node, st: dict[str, Any], arrays: dict[str, np.ndarray
     node.last_relayed = st["last_relayed"]
     node.last_relayed_data = st["last_relayed_data"]
     node.relay_data = {j: IntervalSet.from_state(s) for j, s in st["relay_data"]}
+    node.relay_stamps = {int(r[0]): [int(x) for x in r[1:]] for r in st["relay_stamps"]}
     node.relay_hops = {int(j): int(h) for j, h in st["relay_hops"]}
     node.pol_partial = {j: [v, m] for j, v, m in st["pol_partial"]}
     node.data_have = [IntervalSet.from_state(s) for s in st["data_have"]]
