@@ -139,6 +139,10 @@ def _coerce(value: Any, tp: Any, path: str) -> Any:
 
 
 def _check_bounds(value: Any, meta: Mapping[str, Any], path: str) -> None:
+    if isinstance(value, tuple | list):  # bounds and choices apply to each item
+        for k, item in enumerate(value):
+            _check_bounds(item, meta, f"{path}[{k}]")
+        return
     if "choices" in meta and value not in meta["choices"]:
         raise ConfigError(
             path, f"must be one of {', '.join(map(str, meta['choices']))}, got {value!r}"

@@ -93,6 +93,9 @@ class Lockstep:
         from cosim.tasks import build_task
         from learners import build_learners
 
+        import torch
+
+        torch.set_num_threads(sc.train.threads)
         self.sc = sc
         ss = seeds(sc.seed)
         self.task = build_task(sc.task)

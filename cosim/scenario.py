@@ -55,6 +55,14 @@ class TrainConfig:
     eval_episodes: int = field(
         default=5, metadata={"doc": "noise-free episodes per evaluation", "ge": 1}
     )
+    threads: int = field(
+        default=1,
+        metadata={
+            "doc": "torch intra-op threads (1: small per-step ops lose more to thread wake-ups "
+            "than they gain, and sweeps run one process per core)",
+            "ge": 1,
+        },
+    )
     checkpoint_every: int = field(
         default=0,
         metadata={"doc": "write a resumable checkpoint every K epochs (0: never)", "ge": 0},

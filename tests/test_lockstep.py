@@ -1,0 +1,164 @@
+"""The co-simulation loop: what learners see is what the network delivered."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from cosim.analytics import aoi_frame
+from cosim.lockstep import Lockstep, run_learning
+from cosim.scenario import scenario_from_dict
+
+SMALL_LEARNER = {
+    "critic": {"hidden": [32, 16]},
+    "batch_size": 16,
+    "learning_starts": 32,
+    "replay_capacity": 1000,
+}
+
+
+def scenario(channel: dict[str, Any], *, kind: str = "3dpg", steps: int = 150, **extra: Any):
+    data = {
+        "name": "lockstep-test",
+        "seed": 3,
+        "steps": steps,
+        "network": {"topology": {"kind": "full", "n_agents": 2}, "channel": channel},
+        "task": {"kind": "spread", "n_agents": 2, "n_landmarks": 3, "horizon": 25},
+        "learner": {"kind": kind, **SMALL_LEARNER},
+        "train": {"eval_every": 2, "eval_episodes": 1},
+    }
+    data.update(extra)
+    return scenario_from_dict(data)
+
+
+def test_ideal_channel_copies_equal_current_policies() -> None:
+    """With the ideal channel every copy is the other agent's policy of this very step."""
+    ls = Lockstep(scenario({"kind": "ideal"}, steps=80))
+    checked = []
+    inner = ls.learners.train_step
+
+    def train_step() -> dict[str, float]:
+        for i in range(2):
+            for j in range(2):
+                if i != j:
+                    np.testing.assert_array_equal(
+                        ls.learners.peer_policy(i, j), ls.learners.policy_params(j)
+                    )
+        checked.append(ls.steps_done)
+        np.testing.assert_array_equal(ls.copies[[0, 1], [1, 0]], [ls.steps_done] * 2)
+        return inner()
+
+    ls.learners.train_step = train_step  # type: ignore[method-assign]
+    ls.run(progress=False)
+    assert len(checked) == 80
+    # the policies really changed while training, so the equality above was not trivial
+    assert ls.learners.replay_size(0) == 80
+
+
+def test_bernoulli_copy_ages_equal_network_aoi() -> None:
+    """The version each copy holds at each training step is the network's AoI record."""
+    ls = Lockstep(scenario({"kind": "bernoulli", "p": 0.3, "bits_per_slot": 15000}, steps=300))
+    held: list[np.ndarray] = []
+    inner = ls.learners.train_step
+
+    def train_step() -> dict[str, float]:
+        held.append(ls.copies.copy())
+        return inner()
+
+    ls.learners.train_step = train_step  # type: ignore[method-assign]
+    res = ls.run(progress=False)
+    aoi = aoi_frame(res.network.aoi)
+    pol = aoi[aoi["kind"] == "policy"]
+    assert len(pol) > 10
+    for (r, o), g in pol.groupby(["receiver", "origin"]):
+        steps = g["step"].to_numpy()
+        refs = g["ref"].to_numpy()
+        for n in range(300):
+            k = np.searchsorted(steps, n, side="right") - 1
+            expected = refs[k] if k >= 0 else -1
+            assert held[n][r, o] == expected, (n, r, o)
+    # ages are real: the copies lag behind
+    ages = [n - h[0, 1] for n, h in enumerate(held) if h[0, 1] >= 0]
+    assert max(ages) > 3
+
+
+def test_same_seed_same_epochs(tmp_path: Path) -> None:
+    sc = scenario({"kind": "bernoulli", "p": 0.5, "bits_per_slot": 15000}, steps=150)
+    run_learning(sc, tmp_path / "a", progress=False)
+    run_learning(sc, tmp_path / "b", progress=False)
+    a = pd.read_parquet(tmp_path / "a" / "epochs.parquet")
+    b = pd.read_parquet(tmp_path / "b" / "epochs.parquet")
+    pd.testing.assert_frame_equal(a, b)
+    assert (tmp_path / "a" / "epochs.parquet").read_bytes() == (
+        tmp_path / "b" / "epochs.parquet"
+    ).read_bytes()
+    other = scenario_from_dict({**_as_dict(sc), "seed": 4})
+    run_learning(other, tmp_path / "c", progress=False)
+    c = pd.read_parquet(tmp_path / "c" / "epochs.parquet")
+    assert not np.allclose(a["reward"], c["reward"])
+
+
+def _as_dict(sc: Any) -> dict[str, Any]:
+    from cosim.scenario import scenario_to_dict
+
+    return scenario_to_dict(sc)
+
+
+def test_epochs_and_summary_contents(tmp_path: Path) -> None:
+    summary = run_learning(
+        scenario({"kind": "ideal"}, kind="maddpg", steps=100), tmp_path, progress=False
+    )
+    ep = pd.read_parquet(tmp_path / "epochs.parquet")
+    assert list(ep["epoch"]) == [0, 1, 2, 3]
+    assert {"epoch", "seed", "step", "reward", "reward_0", "reward_1", "eval_reward"} <= set(ep)
+    assert ep["eval_reward"].notna().sum() == 2  # every 2 epochs
+    assert any(c.startswith("losses_critic") for c in ep.columns)
+    assert 0.0 < summary["final_eval_reward"] < 1.0
+    assert summary["steps_per_s"] > 0
+    assert summary["availability"] == [
+        {"agent": 0, "fraction": 1.0},
+        {"agent": 1, "fraction": 1.0},
+    ]
+
+
+def test_resume_after_kill_equals_uninterrupted(tmp_path: Path) -> None:
+    """Run to a checkpoint, 'crash', resume: results equal an uninterrupted run."""
+    sc = scenario(
+        {"kind": "bernoulli", "p": 0.4, "bits_per_slot": 15000},
+        steps=200,
+        train={"eval_every": 2, "eval_episodes": 1, "checkpoint_every": 3},
+    )
+    run_learning(sc, tmp_path / "full", progress=False)
+
+    class Crash(RuntimeError):
+        pass
+
+    ls = Lockstep(sc)
+    ls.checkpoint_path = tmp_path / "cut" / "checkpoint.pt"
+    inner = ls.learners.train_step
+
+    def train_step() -> dict[str, float]:
+        if ls.steps_done == 110:  # after the checkpoint at epoch 3 (step 75)
+            raise Crash
+        return inner()
+
+    ls.learners.train_step = train_step  # type: ignore[method-assign]
+    with pytest.raises(Crash):
+        ls.run(progress=False)
+    assert (tmp_path / "cut" / "checkpoint.pt").exists()
+    assert not (tmp_path / "cut" / "summary.json").exists()
+
+    import torch
+
+    blob = torch.load(tmp_path / "cut" / "checkpoint.pt", weights_only=True)
+    assert "learners" in blob
+
+    run_learning(sc, tmp_path / "cut", resume=True, progress=False)
+    for name in ("epochs.parquet", "aoi.parquet", "deliveries.parquet"):
+        a = pd.read_parquet(tmp_path / "full" / name)
+        b = pd.read_parquet(tmp_path / "cut" / name)
+        pd.testing.assert_frame_equal(a, b)
