@@ -152,6 +152,8 @@ class IntervalSet:
 
     def intersect_run(self, a: int, b: int) -> list[Run]:
         """The members of ``[a, b)`` that are in this set, as runs."""
+        if b <= a:
+            return []
         starts, ends = self._a, self._b
         lo = bisect_right(ends, a)
         hi = bisect_left(starts, b)

@@ -168,7 +168,7 @@ class Network:
                 for key in ((u, v), (v, u)):
                     self._link_down.setdefault(key, []).append((o.start, o.end))
         self._has_outages = bool(cfg.outages)
-        self._attempts: dict[int, int] = {}
+        self._attempts: dict[int, tuple[set[int], int]] = {}  # id(packet) -> (missing, tries)
         self.next_access = [self.channel.first_access(i) for i in range(n)]
         for i in range(n):
             self.env.process(self._access_loop(i))
@@ -232,8 +232,9 @@ class Network:
         heard = self.channel.hear(slot, txs, self.nbrs)
         if not isinstance(heard, list):
             heard = list(heard)
-        if self._has_outages:
-            heard = [h for h in heard if not self._lost_to_outage(h[0], h[1], slot)]
+        if self._has_outages:  # receivers and links are judged when the packet arrives
+            at = slot + self.cfg.delay_slots
+            heard = [h for h in heard if not self._lost_to_outage(h[0], h[1], at)]
         if self.channel.acks:
             self._schedule_retransmissions(txs, heard)
         return heard
@@ -247,15 +248,16 @@ class Network:
     def _schedule_retransmissions(
         self, txs: list[Transmission], heard: list[tuple[int, int, Packet]]
     ) -> None:
+        """With acks, a packet is sent again while some neighbour still lacks it."""
         got: dict[int, set[int]] = {}
         for _, r, pkt in heard:
             got.setdefault(id(pkt), set()).add(r)
         for sender, pkts in txs:
-            want = set(self.nbrs[sender])
             for pkt in pkts:
-                tries = self._attempts.pop(id(pkt), 0)
-                if want - got.get(id(pkt), set()) and tries < self.channel.max_retries:
-                    self._attempts[id(pkt)] = tries + 1
+                missing, tries = self._attempts.pop(id(pkt), (set(self.nbrs[sender]), 0))
+                missing = missing - got.get(id(pkt), set())
+                if missing and tries < self.channel.max_retries:
+                    self._attempts[id(pkt)] = (missing, tries + 1)
                     self.nodes[sender].retx.append([pkt, tries + 1])
 
     def _deliver(self, slot: int, heard: list[tuple[int, int, Packet]]) -> None:

@@ -109,6 +109,10 @@ def network_state(net: Network) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
         "rng": net.rng.bit_generator.state,
         "channel": net.channel.to_state(),
         "due": [[slot, [[s, r, _pkt(p, pay)] for s, r, p in heard]] for slot, heard in net.due],
+        "retx_missing": [
+            [sorted(net._attempts.get(id(p), (set(), 0))[0]) for p, _ in node.retx]
+            for node in net.nodes
+        ],
         "sent_packets": net.sent_packets,
         "sent_bits": net.sent_bits,
     }
@@ -135,4 +139,8 @@ def load_network_state(net: Network, st: dict[str, Any], arrays: dict[str, np.nd
     net.aoi.rows = [tuple(r) for r in arrays["aoi_rows"].tolist()]
     rows = [tuple(r) for r in arrays["delivery_rows"].tolist()]
     net.deliveries.rows = [(*r[:-1], bool(r[-1])) for r in rows]
-    net._attempts = {id(p): tries for node in net.nodes for p, tries in node.retx}
+    net._attempts = {
+        id(p): (set(missing), tries)
+        for node, misses in zip(net.nodes, st["retx_missing"], strict=True)
+        for (p, tries), missing in zip(node.retx, misses, strict=True)
+    }

@@ -70,15 +70,17 @@ def _coerce(value: Any, tp: Any, path: str) -> Any:
             if type(None) in args:
                 return None
             raise ConfigError(path, "must not be null")
-        errors = []
+        errors: list[ConfigError] = []
         for arg in args:
             if arg is type(None):
                 continue
             try:
                 return _coerce(value, arg, path)
             except ConfigError as exc:
-                errors.append(exc.problem)
-        raise ConfigError(path, errors[0] if len(errors) == 1 else " or ".join(errors))
+                errors.append(exc)
+        if len(errors) == 1:  # Optional[X]: X's own error, with its inner path
+            raise errors[0]
+        raise ConfigError(path, " or ".join(e.problem for e in errors))
     if origin is typing.Literal:
         choices = get_args(tp)
         if value not in choices:

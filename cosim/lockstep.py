@@ -90,10 +90,10 @@ class Lockstep:
     """One learning run: build everything from a scenario, then ``run()``."""
 
     def __init__(self, sc: Scenario, *, start_step: int = 0) -> None:
+        import torch
+
         from cosim.tasks import build_task
         from learners import build_learners
-
-        import torch
 
         torch.set_num_threads(sc.train.threads)
         self.sc = sc

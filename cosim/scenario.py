@@ -155,6 +155,7 @@ def scenario_from_dict(data: Any) -> Scenario:
                 raise ConfigError(
                     f"traffic.sources[{k}]", f"agent {s} does not exist (agents are 0..{n - 1})"
                 )
+    _check_network(base.network, traffic)
     if task is not None:
         task_n = getattr(task, "n_agents", None)
         if task_n is not None and task_n != n:
@@ -163,6 +164,27 @@ def scenario_from_dict(data: Any) -> Scenario:
                 f"is {n} but task.n_agents is {task_n}; they must agree",
             )
     return dataclasses.replace(base, traffic=traffic, task=task, learner=learner, sweep=sweep)
+
+
+def _check_network(net: NetworkConfig, traffic: TrafficConfig | None) -> None:
+    """Checks that need the whole network: connectivity, grid shape, packet sizes."""
+    from channels.encoding import ItemSizes, check_sizes
+    from channels.topology import neighbours
+
+    try:
+        neighbours(net.topology)
+    except ValueError as exc:
+        fld, _, problem = str(exc).partition(": ")
+        raise ConfigError(f"network.topology.{fld}", problem) from None
+    if traffic is not None:
+        values = 2 * traffic.state_dim + traffic.action_dim
+        try:
+            check_sizes(
+                ItemSizes(traffic.policy_params, values, net.encoding, net.channel.budget_bits)
+            )
+        except ValueError as exc:
+            fld, _, problem = str(exc).partition(": ")
+            raise ConfigError(f"network.{fld}", problem) from None
 
 
 def read_yaml(path: str | Path) -> dict[str, Any]:
