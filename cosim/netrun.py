@@ -70,9 +70,9 @@ def run_traffic(sc: Scenario, *, progress: bool | None = None) -> RunResult:
     slots = sc.slots
     chunks = 100
     with Progress(sc.steps, f"{sc.name}", enabled=progress) as bar:
-        for c in range(1, chunks + 1):
-            net.run_slots(slots * c // chunks)
-            bar.update(sc.steps * c // chunks)
+        for end in sorted({max(1, slots * c // chunks) for c in range(1, chunks + 1)}):
+            net.run_slots(end)
+            bar.update(end // sc.network.slots_per_step)
     return RunResult(net, sc.steps, time.perf_counter() - t0, {})
 
 
