@@ -155,6 +155,31 @@ def test_gradients_match_the_plain_reference(kind: str, obs: list[int], act: lis
         assert gc.abs().sum() > 0 and ga.abs().sum() > 0
 
 
+@pytest.mark.parametrize("kind", ["3dpg", "maddpg"])
+def test_critic_state_columns_select_what_the_critic_sees(kind: str) -> None:
+    ln = make(KINDS[kind], [3, 3], [2, 2], seed=7, critic_state_columns=(0, 2, 3, 5))
+    assert ln.critic_layout.sizes[0] == 4 + 4
+    ref = Reference(ln, kind)
+    actors, critics = ln.actors.clone(), ln.critics.clone()
+    ln.train_step()
+    for i in range(2):
+        assert torch.allclose(ln.critic_opt.grad[i], ref.critic_grad(actors, critics, i),
+                              rtol=1e-4, atol=1e-6)
+        assert torch.allclose(ln.actor_opt.grad[i], ref.actor_grad(actors, ln.critics[0, i], i),
+                              rtol=1e-4, atol=1e-6)
+
+
+def test_a_single_agent_3dpg_is_ddpg_with_its_own_state() -> None:
+    ln = make(ThreeDpgConfig, [4], [2], seed=8)
+    ref = Reference(ln, "3dpg")
+    actors, critics = ln.actors.clone(), ln.critics.clone()
+    ln.train_step()
+    assert torch.allclose(ln.critic_opt.grad[0], ref.critic_grad(actors, critics, 0),
+                          rtol=1e-4, atol=1e-6)
+    assert torch.allclose(ln.actor_opt.grad[0], ref.actor_grad(actors, ln.critics[0, 0], 0),
+                          rtol=1e-4, atol=1e-6)
+
+
 def test_3dpg_and_maddpg_actor_gradients_differ_and_each_matches_its_reference() -> None:
     """Replay actions are uniform noise, unlike the copies' outputs: the two rules differ."""
     grads = {}

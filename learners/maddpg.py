@@ -1,0 +1,31 @@
+"""MADDPG (Lowe et al.), "old actions" form as in openai/maddpg and the authors' baseline.
+
+Same critic and critic target as 3DPG; in the actor loss the other agents' actions are the
+ones stored in the replay sample, not recomputed from their policies (the difference the
+paper's Section 7 analyses).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar
+
+from .actor_critic import ActorCriticLearners
+from .config import ActorCriticConfig
+
+__all__ = ["Maddpg", "MaddpgConfig"]
+
+
+@dataclass(frozen=True)
+class MaddpgConfig(ActorCriticConfig):
+    """MADDPG with the same hyper-parameters as 3DPG (the paper's comparison)."""
+
+    KIND: ClassVar[str] = "maddpg"
+
+
+class Maddpg(ActorCriticLearners):
+    """MADDPG learners of all agents of a run."""
+
+    CONFIG = MaddpgConfig
+    GLOBAL_CRITIC = True
+    ACTOR_OTHERS = "replay"

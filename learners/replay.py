@@ -1,0 +1,112 @@
+"""Per-agent replay memories of global tuples, stored as one ``[agent, capacity, row]`` stack.
+
+Each agent has its own ring buffer (the tuples that reached it through the network), but all
+of them live in one tensor so that a training step gathers every agent's minibatch with one
+indexing operation. A row is ``[s | a | r | s_next | 0]``; the trailing always-zero column is
+what padded inputs (agents with fewer observations than the widest one) gather from.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+from torch import Tensor
+
+__all__ = ["BatchedReplay"]
+
+
+class BatchedReplay:
+    """Ring buffers for ``n_agents`` agents, ``capacity`` rows of ``width`` numbers each."""
+
+    def __init__(
+        self, n_agents: int, capacity: int, width: int, device: torch.device | str = "cpu"
+    ) -> None:
+        self.n_agents, self.capacity, self.width = n_agents, capacity, width
+        self.data = torch.zeros(n_agents, capacity, width + 1, device=device)
+        self.pos = [0] * n_agents  # next write position
+        self.size = [0] * n_agents
+        self.added = [0] * n_agents  # total rows ever stored (diagnostics)
+        self._agents = torch.arange(n_agents, device=device).unsqueeze(-1)
+
+    @property
+    def zero_column(self) -> int:
+        """Index of the always-zero column of a row."""
+        return self.width
+
+    def add(self, agent: int, rows: Tensor) -> None:
+        """Append ``rows`` ([n, width]) to ``agent``'s ring buffer, overwriting the oldest."""
+        n = rows.shape[0]
+        if n == 0:
+            return
+        cap = self.capacity
+        if n > cap:  # only the newest ``cap`` rows survive a single oversized write
+            self.pos[agent] = (self.pos[agent] + n - cap) % cap
+            self.added[agent] += n - cap
+            rows, n = rows[n - cap:], cap
+        buf = self.data[agent]
+        p = self.pos[agent]
+        first = min(n, cap - p)
+        buf[p:p + first, : self.width] = rows[:first]
+        if first < n:
+            buf[: n - first, : self.width] = rows[first:]
+        self.pos[agent] = (p + n) % cap
+        self.size[agent] = min(self.size[agent] + n, cap)
+        self.added[agent] += n
+
+    def sample_indices(self, batch: int, ready: list[bool], gen: torch.Generator) -> np.ndarray:
+        """``[agent, batch]`` row indices, uniform without replacement within each replay.
+
+        Draw ``2*batch`` indices with replacement and keep the first ``batch`` distinct ones
+        in order of appearance: that is exactly sequential sampling without replacement,
+        in O(batch) instead of the O(size) of a permutation. A row with too few distinct
+        draws (only likely for replays not much larger than the batch) falls back to
+        ``randperm``; that choice depends only on the draws' pattern of repeats, which is
+        label-symmetric, so the result stays uniform. Agents not ``ready`` get arbitrary
+        indices (their results are discarded). ``gen`` is a CPU generator; the few hundred
+        integers are deduplicated in numpy, which is far cheaper than a dozen tiny torch ops.
+        """
+        if any(r and s < batch for s, r in zip(self.size, ready, strict=True)):
+            raise ValueError(f"batch: a ready replay holds fewer than {batch} rows")
+        sizes = np.array(
+            [s if r else self.capacity for s, r in zip(self.size, ready, strict=True)],
+            dtype=np.float64,
+        )
+        d, k = self.n_agents, 2 * batch
+        u = torch.rand(d, k, generator=gen, dtype=torch.float64).numpy()
+        draws = (u * sizes[:, None]).astype(np.int64)
+        out = draws[:, :batch].copy()
+        # usually the first ``batch`` draws are already distinct (one vectorised check);
+        # rows with repeats take the first ``batch`` distinct draws in a short Python scan
+        srt = np.sort(out, axis=1)
+        for i in np.flatnonzero((srt[:, 1:] == srt[:, :-1]).any(axis=1)):
+            seen: dict[int, None] = dict.fromkeys(draws[i].tolist())
+            if len(seen) >= batch:
+                out[i] = list(seen)[:batch]
+            else:
+                out[i] = torch.randperm(int(sizes[i]), generator=gen)[:batch].numpy()
+        return out
+
+    def gather(self, idx: np.ndarray) -> Tensor:
+        """Rows ``idx`` ([agent, batch]) of each agent's replay: ``[agent, batch, width+1]``."""
+        return self.data[self._agents, torch.from_numpy(idx).to(self.data.device)]
+
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "data": self.data.clone(),
+            "pos": list(self.pos),
+            "size": list(self.size),
+            "added": list(self.added),
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        data = state["data"]
+        if tuple(data.shape) != tuple(self.data.shape):
+            raise ValueError(
+                f"data: expected shape {tuple(self.data.shape)}, got {tuple(data.shape)}"
+            )
+        self.data.copy_(data)
+        self.pos = [int(p) for p in state["pos"]]
+        self.size = [int(s) for s in state["size"]]
+        self.added = [int(a) for a in state["added"]]
