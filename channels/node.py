@@ -97,6 +97,7 @@ class Node:
         self.n_complete = 0
         self.replay = ReplayWindow(replay_capacity)
         self.log = log
+        self._aoi = log.rows  # appended to directly on the hot path
         # schedule state
         self.phase = POLICY
         self.batch_left = self.batch
@@ -376,7 +377,7 @@ class Node:
                 if relay:  # store-and-forward the complete version, freshest replaces older
                     self.arrivals += 1
                     self.relay_pol[j] = [v, pkt.payload, self.arrivals, pkt.hops]
-                self.log.add(step, self.id, j, POLICY_AGE, v)
+                self._aoi.append((step, self.id, j, POLICY_AGE, v))
                 if on_policy is not None:
                     on_policy(self.id, j, v, pkt.payload, step)
             return True
@@ -388,7 +389,7 @@ class Node:
         new = have.add(max(a, lo), b)
         if not new:
             return False
-        if have.n_runs() > 64:
+        if len(have._a) > 64:
             have.discard_below(lo)
         if relay:
             self.arrivals += 1
@@ -404,7 +405,7 @@ class Node:
         newest = new[-1][1] - 1
         if newest > self.data_max[j]:
             self.data_max[j] = newest
-            self.log.add(step, self.id, j, DATA_AGE, newest)
+            self._aoi.append((step, self.id, j, DATA_AGE, newest))
         complete = new
         if self.n > 2:
             for k in range(self.n):
@@ -424,11 +425,11 @@ class Node:
         top = runs[-1][1] - 1
         if top > self.global_max:
             self.global_max = top
-            self.log.add(step, self.id, -1, GLOBAL_AGE, top)
+            self._aoi.append((step, self.id, -1, GLOBAL_AGE, top))
         before = self.replay.oldest()
         self.replay.push(runs)
         after = self.replay.oldest()
         if after != before and after is not None:
-            self.log.add(step, self.id, -1, REPLAY_AGE, after)
+            self._aoi.append((step, self.id, -1, REPLAY_AGE, after))
         if on_tuples is not None:
             on_tuples(self.id, runs, step)

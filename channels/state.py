@@ -136,7 +136,7 @@ def load_network_state(net: Network, st: dict[str, Any], arrays: dict[str, np.nd
         net.due.append((slot, [(s, r, _unpkt(p, arrays)) for s, r, p in heard]))
     net.sent_packets = st["sent_packets"]
     net.sent_bits = st["sent_bits"]
-    net.aoi.rows = [tuple(r) for r in arrays["aoi_rows"].tolist()]
+    net.aoi.rows[:] = [tuple(r) for r in arrays["aoi_rows"].tolist()]  # nodes hold this list
     rows = [tuple(r) for r in arrays["delivery_rows"].tolist()]
     net.deliveries.rows = [(*r[:-1], bool(r[-1])) for r in rows]
     net._attempts = {
