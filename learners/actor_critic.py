@@ -18,6 +18,11 @@ A training step is a fixed sequence of batched kernels over preallocated buffers
 replay rows of all agents' minibatches and the outputs of all actor towers live in one flat
 ``scratch`` tensor, so that each network input (the towers', the fused online/target
 critics', the actor loss's critic) is one ``index_select`` with a precomputed index.
+Gradients are written out by hand (:class:`MlpPass`), checked against autograd in the tests.
+
+A seed axis fits the same scheme: S seeds of one config are S*D independent "agents" whose
+joint actors only look at the towers of their own seed, i.e. the same stacks with a longer
+leading axis and block-diagonal index tables; nothing in the kernels is agent-specific.
 """
 
 from __future__ import annotations
@@ -99,17 +104,34 @@ class ActorCriticLearners(Learners):
         self._tower_w = torch.empty(n_towers, self.actor_layout.n_params, device=dev)
         act_fn, cact = cfg.actor.activation, cfg.critic.activation
         self._tower_pass = MlpPass(
-            self.actor_layout, self._tower_w, b, act_fn, "tanh", n_back=d,
+            self.actor_layout,
+            self._tower_w,
+            b,
+            act_fn,
+            "tanh",
+            n_back=d,
             grads=self.actor_opt.grad,
-            out=self.scratch[self._tower_base:self._zero].view(n_towers, b, amax),
+            out=self.scratch[self._tower_base : self._zero].view(n_towers, b, amax),
         )
         self._critic_pass = MlpPass(
-            self.critic_layout, self.critics.view(2 * d, -1), b, cact, None, n_back=d,
+            self.critic_layout,
+            self.critics.view(2 * d, -1),
+            b,
+            cact,
+            None,
+            n_back=d,
             grads=self.critic_opt.grad,
         )
         self._actor_pass = MlpPass(
-            self.critic_layout, self.critics[0], b, cact, None, n_back=d, input_grad=True,
-            like=self._critic_pass, out=torch.empty(d, b, 1, device=dev),
+            self.critic_layout,
+            self.critics[0],
+            b,
+            cact,
+            None,
+            n_back=d,
+            input_grad=True,
+            like=self._critic_pass,
+            out=torch.empty(d, b, 1, device=dev),
         )
 
         self._build_indices()
@@ -126,8 +148,12 @@ class ActorCriticLearners(Learners):
         self._replay_rows = self.replay.data.view(-1, row)
         self._batch_rows = self._batch.view(-1, row)
         self._actor_rows = self.actors.view(-1, self.actor_layout.n_params)
-        self._flat_x = (self._tower_pass.x.view(-1), self._critic_pass.x.view(-1),
-                        self._actor_pass.x.view(-1), self._d_own.view(-1))
+        self._flat_x = (
+            self._tower_pass.x.view(-1),
+            self._critic_pass.x.view(-1),
+            self._actor_pass.x.view(-1),
+            self._d_own.view(-1),
+        )
         self._host = self.device.type == "cpu"
 
     # ----------------------------------------------------------------- construction
@@ -138,8 +164,9 @@ class ActorCriticLearners(Learners):
         al, cl = self.actor_layout, self.critic_layout
 
         def actor_row(j: int) -> Tensor:
-            return al.init(gen, self.obs_dims[j], self.act_dims[j], cfg.actor.init,
-                           cfg.actor.out_init)
+            return al.init(
+                gen, self.obs_dims[j], self.act_dims[j], cfg.actor.init, cfg.actor.out_init
+            )
 
         actors = torch.zeros(2, d, d, al.n_params)
         for j in range(d):
@@ -209,8 +236,9 @@ class ActorCriticLearners(Learners):
         self._idx_tower = torch.from_numpy(np.stack(xt).reshape(-1)).to(self.device)
 
         def critic_state(h: int, base: int) -> list[np.ndarray]:
-            cols = self.critic_state_cols if self.GLOBAL_CRITIC else [
-                oo[h] + c for c in range(obs[h])]
+            cols = (
+                self.critic_state_cols if self.GLOBAL_CRITIC else [oo[h] + c for c in range(obs[h])]
+            )
             return [batch_col(h, base + c) for c in cols]
 
         def joint_from_towers(h: int, k: int) -> list[np.ndarray]:
@@ -228,7 +256,7 @@ class ActorCriticLearners(Learners):
                     a_act = joint_from_towers(h, 0)
                 else:  # MADDPG: own action from the actor, the others' from the replay
                     a_act = list(replay_a)
-                    a_act[ao[h]:ao[h] + act[h]] = own_from_tower(h, 0)
+                    a_act[ao[h] : ao[h] + act[h]] = own_from_tower(h, 0)
                 first = len(self.critic_state_cols) + ao[h]
             else:
                 replay_a = [batch_col(h, col_a + ao[h] + c) for c in range(act[h])]
@@ -376,9 +404,9 @@ class ActorCriticLearners(Learners):
         self.actors[1].lerp_(self.actors[0], tau_a)
         self.train_calls += 1
 
-        c_loss, q_mean, a_loss = torch.stack(
-            [diff.square(), self._q_online, self._q_actor]
-        ).mean(-1).tolist()
+        c_loss, q_mean, a_loss = (
+            torch.stack([diff.square(), self._q_online, self._q_actor]).mean(-1).tolist()
+        )
         out: dict[str, float] = {}
         for i in range(d):
             if mask[i]:

@@ -54,20 +54,25 @@ class PlainAgents:
             actors = [_mlp(obs, cfg.actor.hidden, act, nn.Tanh()) for _ in range(n_agents)]
             critic = _mlp(s_dim + a_dim, cfg.critic.hidden, 1, None)
             oc: OptimizerConfig = cfg.optimizer
-            self.agents.append({
-                "actors": actors,
-                "target_actors": copy.deepcopy(actors),
-                "critic": critic,
-                "target_critic": copy.deepcopy(critic),
-                "actor_opt": torch.optim.Adam(actors[i].parameters(), lr=oc.actor_lr,
-                                              eps=oc.eps),
-                "critic_opt": torch.optim.Adam(critic.parameters(), lr=oc.critic_lr, eps=oc.eps),
-                "n": 0,
-                "s": np.zeros((0, s_dim), np.float32),
-                "a": np.zeros((0, a_dim), np.float32),
-                "r": np.zeros((0,), np.float32),
-                "s2": np.zeros((0, s_dim), np.float32),
-            })
+            self.agents.append(
+                {
+                    "actors": actors,
+                    "target_actors": copy.deepcopy(actors),
+                    "critic": critic,
+                    "target_critic": copy.deepcopy(critic),
+                    "actor_opt": torch.optim.Adam(
+                        actors[i].parameters(), lr=oc.actor_lr, eps=oc.eps
+                    ),
+                    "critic_opt": torch.optim.Adam(
+                        critic.parameters(), lr=oc.critic_lr, eps=oc.eps
+                    ),
+                    "n": 0,
+                    "s": np.zeros((0, s_dim), np.float32),
+                    "a": np.zeros((0, a_dim), np.float32),
+                    "r": np.zeros((0,), np.float32),
+                    "s2": np.zeros((0, s_dim), np.float32),
+                }
+            )
 
     def fill(self, rows: int) -> None:
         """Random replay contents (the step's cost does not depend on them)."""
@@ -80,7 +85,7 @@ class PlainAgents:
 
     def _joint(self, actors: list[nn.Module], s: torch.Tensor) -> torch.Tensor:
         o = self.obs
-        return torch.cat([net(s[:, j * o:(j + 1) * o]) for j, net in enumerate(actors)], dim=1)
+        return torch.cat([net(s[:, j * o : (j + 1) * o]) for j, net in enumerate(actors)], dim=1)
 
     def train_step(self) -> None:
         cfg = self.cfg
@@ -101,9 +106,14 @@ class PlainAgents:
             loss.backward()
             ag["critic_opt"].step()
             ja = torch.cat(
-                [net(s[:, j * self.obs:(j + 1) * self.obs]) if j == i else
-                 net(s[:, j * self.obs:(j + 1) * self.obs]).detach()
-                 for j, net in enumerate(ag["actors"])], dim=1)
+                [
+                    net(s[:, j * self.obs : (j + 1) * self.obs])
+                    if j == i
+                    else net(s[:, j * self.obs : (j + 1) * self.obs]).detach()
+                    for j, net in enumerate(ag["actors"])
+                ],
+                dim=1,
+            )
             actor_loss = -ag["critic"](torch.cat([s, ja], 1)).mean()
             ag["actor_opt"].zero_grad()
             actor_loss.backward()
@@ -171,9 +181,9 @@ def train_bench(
             t_plain.append(_time_chunk(plain.train_step, chunk))
     out: dict[str, Any] = {
         "case": f"3dpg D={n_agents} obs={obs_dim} act={act_dim} critic="
-                f"{'-'.join(map(str, cfg.critic.hidden))} actor="
-                f"{'-'.join(map(str, cfg.actor.hidden))} batch={cfg.batch_size} "
-                f"torch_threads={torch.get_num_threads()}",
+        f"{'-'.join(map(str, cfg.critic.hidden))} actor="
+        f"{'-'.join(map(str, cfg.actor.hidden))} batch={cfg.batch_size} "
+        f"torch_threads={torch.get_num_threads()}",
         "ms_per_step": statistics.median(t_ours),
         "ms_per_step_min": min(t_ours),
         "steps": len(t_ours) * chunk,

@@ -270,8 +270,9 @@ class ActorCriticConfig(LearnerConfig):
         default_factory=ExplorationConfig, metadata=meta("exploration noise")
     )
     gamma: float = param(0.9, doc="discount factor", ge=0.0, le=1.0)
-    tau: float = param(0.01, doc="Polyak rate of the target nets (joint actor and critic)",
-                       ge=0.0, le=1.0)
+    tau: float = param(
+        0.01, doc="Polyak rate of the target nets (joint actor and critic)", ge=0.0, le=1.0
+    )
     batch_size: int = param(128, doc="minibatch size, sampled without replacement", gt=0)
     learning_starts: int = param(
         1280, doc="an agent trains once its replay holds this many tuples (10 x batch)", gt=0

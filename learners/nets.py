@@ -59,8 +59,8 @@ class MlpLayout:
             raise ValueError(f"flat: expected [T, {self.n_params}], got {tuple(flat.shape)}")
         out = []
         for (wo, bo), i, j in zip(self.offsets, self.sizes[:-1], self.sizes[1:], strict=True):
-            w = flat[:, wo:wo + i * j].unflatten(1, (i, j))
-            b = flat[:, bo:bo + j].unsqueeze(1)
+            w = flat[:, wo : wo + i * j].unflatten(1, (i, j))
+            b = flat[:, bo : bo + j].unsqueeze(1)
             out.append((w, b))
         return out
 
@@ -118,8 +118,8 @@ class MlpLayout:
             w = (torch.rand(ri, rj, generator=gen) * 2.0 - 1.0) * bound
             wpad = torch.zeros(i, j)
             wpad[:ri, :rj] = w
-            row[wo:wo + i * j] = wpad.flatten()
-            row[bo:bo + rj] = b
+            row[wo : wo + i * j] = wpad.flatten()
+            row[bo : bo + rj] = b
         return row
 
 
@@ -237,7 +237,10 @@ class MlpPass:
     The first layer's bias is folded into its weight: the input buffer ``x`` has a last
     column of ones (the caller's gather writes it) and ``W_1`` and ``b_1``, adjacent in the
     parameter row, are used as one ``[in + 1, out]`` matrix. That removes a broadcast add
-    over the widest activation and the bias-gradient reduction over it.
+    over the widest activation and the bias-gradient reduction over it. (Hidden layers are
+    not folded: their activation would have to be written into a strided buffer, which is
+    slow, and ``aten::gelu.out`` does not even honour a non-contiguous ``out`` in torch
+    2.13; all activation outputs here are contiguous.)
 
     ``backward`` differentiates the first ``n_back`` networks only (e.g. the online half of
     a fused online/target critic pass).
@@ -262,14 +265,14 @@ class MlpPass:
         n_layers = len(layout.offsets)
         self.n_layers = n_layers
         wo0 = layout.offsets[0][0]
-        self.w1 = weights[:, wo0:wo0 + (sizes[0] + 1) * sizes[1]].unflatten(
+        self.w1 = weights[:, wo0 : wo0 + (sizes[0] + 1) * sizes[1]].unflatten(
             1, (sizes[0] + 1, sizes[1])
         )
         layers = layout.layers(weights)
 
         def buf(name: str, k: int, shape: tuple[int, ...]) -> Tensor:
             if like is not None:
-                return getattr(like, name)[k][:shape[0]]
+                return getattr(like, name)[k][: shape[0]]
             return torch.empty(shape, device=dev)
 
         self.x = like.x[:t] if like is not None else torch.empty(t, batch, sizes[0] + 1, device=dev)
@@ -278,6 +281,8 @@ class MlpPass:
             shape = (t, batch, sizes[k + 1])
             self.z.append(out if (k == n_layers - 1 and out is not None) else buf("z", k, shape))
         self.h = [buf("h", k, (t, batch, sizes[k + 1])) for k in range(n_layers - 1)]
+        if not all(v.is_contiguous() for v in (*self.z, *self.h)):
+            raise ValueError("out: activation buffers must be contiguous")
         self.w = [self.w1] + [w for w, _ in layers[1:]]
         self.b = [None] + [b for _, b in layers[1:]]
         # backward
@@ -287,8 +292,11 @@ class MlpPass:
         self.gb: list[Tensor | None] = []
         if grads is not None:
             glayers = layout.layers(grads[:n])
-            self.gw = [grads[:n, wo0:wo0 + (sizes[0] + 1) * sizes[1]].unflatten(
-                1, (sizes[0] + 1, sizes[1]))] + [w for w, _ in glayers[1:]]
+            self.gw = [
+                grads[:n, wo0 : wo0 + (sizes[0] + 1) * sizes[1]].unflatten(
+                    1, (sizes[0] + 1, sizes[1])
+                )
+            ] + [w for w, _ in glayers[1:]]
             self.gb = [None] + [b for _, b in glayers[1:]]
         self.d = [buf("d", k, (n, batch, sizes[k + 1])) for k in range(n_layers - 1)] if n else []
         self.inputs_t = [self.x[:n].transpose(1, 2)] + [h[:n].transpose(1, 2) for h in self.h]
@@ -300,9 +308,7 @@ class MlpPass:
         self.dx = torch.empty(n * batch * sizes[0] + 1, device=dev) if input_grad else None
         if self.dx is not None:
             self.dx[-1] = 0.0  # the pad source for gathers from dx
-        self.dx_view = (
-            self.dx[:-1].view(n, batch, sizes[0]) if self.dx is not None else None
-        )
+        self.dx_view = self.dx[:-1].view(n, batch, sizes[0]) if self.dx is not None else None
 
     @property
     def out(self) -> Tensor:

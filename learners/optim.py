@@ -96,8 +96,19 @@ class BatchedAdam(BatchedOptimizer):
             params, grads, m, v = ([r[k] for r in rows] for k in range(4))
             steps = [self._step_t[i] for i in agents]
         torch._fused_adam_(
-            params, grads, m, v, [], steps, lr=lr, beta1=self.beta1, beta2=self.beta2,
-            weight_decay=0.0, eps=self.eps, amsgrad=False, maximize=False,
+            params,
+            grads,
+            m,
+            v,
+            [],
+            steps,
+            lr=lr,
+            beta1=self.beta1,
+            beta2=self.beta2,
+            weight_decay=0.0,
+            eps=self.eps,
+            amsgrad=False,
+            maximize=False,
         )
 
     def step(self, lr: Sequence[float], mask: Sequence[bool]) -> None:
@@ -140,8 +151,11 @@ class BatchedAdam(BatchedOptimizer):
         self.param.addcdiv_(self.exp_avg * coef[3], denom)
 
     def state_dict(self) -> dict[str, Any]:
-        return {**super().state_dict(), "exp_avg": self.exp_avg.clone(),
-                "exp_avg_sq": self.exp_avg_sq.clone()}
+        return {
+            **super().state_dict(),
+            "exp_avg": self.exp_avg.clone(),
+            "exp_avg_sq": self.exp_avg_sq.clone(),
+        }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         super().load_state_dict(state)

@@ -44,11 +44,11 @@ class BatchedReplay:
         if n > cap:  # only the newest ``cap`` rows survive a single oversized write
             self.pos[agent] = (self.pos[agent] + n - cap) % cap
             self.added[agent] += n - cap
-            rows, n = rows[n - cap:], cap
+            rows, n = rows[n - cap :], cap
         buf = self.data[agent]
         p = self.pos[agent]
         first = min(n, cap - p)
-        buf[p:p + first, : self.width] = rows[:first]
+        buf[p : p + first, : self.width] = rows[:first]
         if first < n:
             buf[: n - first, : self.width] = rows[first:]
         self.pos[agent] = (p + n) % cap

@@ -31,23 +31,33 @@ def tiny(cls: type, **kw: object) -> object:
     base = dict(
         actor=NetConfig(hidden=(5,), out_init=0.0, init="torch_default"),
         critic=NetConfig(hidden=(7, 4)),
-        batch_size=B, learning_starts=B, replay_capacity=B, tau=0.3, gamma=0.9,
+        batch_size=B,
+        learning_starts=B,
+        replay_capacity=B,
+        tau=0.3,
+        gamma=0.9,
         optimizer=OptimizerConfig(schedule="constant", actor_lr=0.05, critic_lr=0.05),
     )
     base.update(kw)
     return cls(**base)
 
 
-def make(cls: type, obs: list[int], act: list[int], seed: int = 0, fill: bool = True,
-         **kw: object) -> ActorCriticLearners:
+def make(
+    cls: type, obs: list[int], act: list[int], seed: int = 0, fill: bool = True, **kw: object
+) -> ActorCriticLearners:
     learners = build_learners(tiny(cls, **kw), obs, act, seed)
     assert isinstance(learners, ActorCriticLearners)
     if fill:
         rng = np.random.default_rng(seed + 100)
         s, a = sum(obs), sum(act)
         for i in range(len(obs)):
-            learners.store(i, rng.normal(size=(B, s)), rng.uniform(-1, 1, size=(B, a)),
-                           rng.normal(size=B), rng.normal(size=(B, s)))
+            learners.store(
+                i,
+                rng.normal(size=(B, s)),
+                rng.uniform(-1, 1, size=(B, a)),
+                rng.normal(size=B),
+                rng.normal(size=(B, s)),
+            )
     return learners
 
 
@@ -72,7 +82,7 @@ class Reference:
 
     def local(self, s: torch.Tensor, j: int) -> torch.Tensor:
         ln = self.ln
-        x = s[:, ln.obs_offsets[j]:ln.obs_offsets[j] + ln.obs_dims[j]]
+        x = s[:, ln.obs_offsets[j] : ln.obs_offsets[j] + ln.obs_dims[j]]
         return F.pad(x, (0, ln.max_obs - ln.obs_dims[j]))
 
     def tower(self, row: torch.Tensor, s: torch.Tensor, j: int) -> torch.Tensor:
@@ -91,12 +101,12 @@ class Reference:
         ln = self.ln
         rows = ln.replay.data[i, : ln.replay.size[i]]
         sd, ad = ln.state_dim, ln.action_dim
-        s2 = rows[:, sd + ad + 1:2 * sd + ad + 1]
-        return rows[:, :sd], rows[:, sd:sd + ad], rows[:, sd + ad], s2
+        s2 = rows[:, sd + ad + 1 : 2 * sd + ad + 1]
+        return rows[:, :sd], rows[:, sd : sd + ad], rows[:, sd + ad], s2
 
     def own_action(self, a: torch.Tensor, i: int) -> torch.Tensor:
         o = self.ln.act_offsets[i]
-        return a[:, o:o + self.ln.act_dims[i]]
+        return a[:, o : o + self.ln.act_dims[i]]
 
     def critic_grad(self, actors: torch.Tensor, critics: torch.Tensor, i: int) -> torch.Tensor:
         """d/d theta of mean (Q(s,a) - r - gamma Q'(s', pi'(s')))^2, pre-step parameters."""
@@ -113,8 +123,13 @@ class Reference:
         loss = ((self.q(theta, s, a_in, i) - y) ** 2).mean()
         return torch.autograd.grad(loss, theta)[0]
 
-    def actor_grad(self, actors: torch.Tensor, critic_row: torch.Tensor, i: int,
-                   copies: dict[int, torch.Tensor] | None = None) -> torch.Tensor:
+    def actor_grad(
+        self,
+        actors: torch.Tensor,
+        critic_row: torch.Tensor,
+        i: int,
+        copies: dict[int, torch.Tensor] | None = None,
+    ) -> torch.Tensor:
         """d/d phi^i of -mean Q(s, joint action) with the kind's joint action."""
         ln = self.ln
         s, a, _, _ = self.batch(i)
@@ -153,6 +168,9 @@ def test_gradients_match_the_plain_reference(kind: str, obs: list[int], act: lis
         assert torch.allclose(ln.critic_opt.grad[i], gc, rtol=1e-4, atol=1e-6), (kind, i)
         assert torch.allclose(ln.actor_opt.grad[i], ga, rtol=1e-4, atol=1e-6), (kind, i)
         assert gc.abs().sum() > 0 and ga.abs().sum() > 0
+        # the authors' order: the actor step sees the critic after its update, not before
+        stale = ref.actor_grad(actors, critics[0, i], i)
+        assert not torch.allclose(ln.actor_opt.grad[i], stale, rtol=1e-3, atol=1e-6)
 
 
 @pytest.mark.parametrize("kind", ["3dpg", "maddpg"])
@@ -163,10 +181,12 @@ def test_critic_state_columns_select_what_the_critic_sees(kind: str) -> None:
     actors, critics = ln.actors.clone(), ln.critics.clone()
     ln.train_step()
     for i in range(2):
-        assert torch.allclose(ln.critic_opt.grad[i], ref.critic_grad(actors, critics, i),
-                              rtol=1e-4, atol=1e-6)
-        assert torch.allclose(ln.actor_opt.grad[i], ref.actor_grad(actors, ln.critics[0, i], i),
-                              rtol=1e-4, atol=1e-6)
+        assert torch.allclose(
+            ln.critic_opt.grad[i], ref.critic_grad(actors, critics, i), rtol=1e-4, atol=1e-6
+        )
+        assert torch.allclose(
+            ln.actor_opt.grad[i], ref.actor_grad(actors, ln.critics[0, i], i), rtol=1e-4, atol=1e-6
+        )
 
 
 def test_a_single_agent_3dpg_is_ddpg_with_its_own_state() -> None:
@@ -174,10 +194,12 @@ def test_a_single_agent_3dpg_is_ddpg_with_its_own_state() -> None:
     ref = Reference(ln, "3dpg")
     actors, critics = ln.actors.clone(), ln.critics.clone()
     ln.train_step()
-    assert torch.allclose(ln.critic_opt.grad[0], ref.critic_grad(actors, critics, 0),
-                          rtol=1e-4, atol=1e-6)
-    assert torch.allclose(ln.actor_opt.grad[0], ref.actor_grad(actors, ln.critics[0, 0], 0),
-                          rtol=1e-4, atol=1e-6)
+    assert torch.allclose(
+        ln.critic_opt.grad[0], ref.critic_grad(actors, critics, 0), rtol=1e-4, atol=1e-6
+    )
+    assert torch.allclose(
+        ln.actor_opt.grad[0], ref.actor_grad(actors, ln.critics[0, 0], 0), rtol=1e-4, atol=1e-6
+    )
 
 
 def test_3dpg_and_maddpg_actor_gradients_differ_and_each_matches_its_reference() -> None:
@@ -190,12 +212,14 @@ def test_3dpg_and_maddpg_actor_gradients_differ_and_each_matches_its_reference()
         ln.train_step()
         grads[kind] = ln.actor_opt.grad.clone()
         for i in range(2):
-            assert torch.allclose(grads[kind][i], ref.actor_grad(actors, ln.critics[0, i], i),
-                                  rtol=1e-4, atol=1e-6)
+            assert torch.allclose(
+                grads[kind][i], ref.actor_grad(actors, ln.critics[0, i], i), rtol=1e-4, atol=1e-6
+            )
         # the other rule's reference does not fit
         other = Reference(ln, "maddpg" if kind == "3dpg" else "3dpg")
-        assert not torch.allclose(grads[kind][0], other.actor_grad(actors, ln.critics[0, 0], 0),
-                                  rtol=1e-3, atol=1e-6)
+        assert not torch.allclose(
+            grads[kind][0], other.actor_grad(actors, ln.critics[0, 0], 0), rtol=1e-3, atol=1e-6
+        )
     assert not torch.allclose(grads["3dpg"], grads["maddpg"], rtol=1e-3, atol=1e-6)
 
 
@@ -264,12 +288,16 @@ def test_polyak_update_of_critic_and_whole_joint_actor(kind: str) -> None:
 
 
 def test_agents_below_learning_starts_do_not_change_at_all() -> None:
-    ln = make(ThreeDpgConfig, [3, 3], [2, 2], fill=False, replay_capacity=32,
-              learning_starts=16)
+    ln = make(ThreeDpgConfig, [3, 3], [2, 2], fill=False, replay_capacity=32, learning_starts=16)
     rng = np.random.default_rng(0)
     for i, n in ((0, 20), (1, 15)):
-        ln.store(i, rng.normal(size=(n, 6)), rng.uniform(-1, 1, (n, 4)), rng.normal(size=n),
-                 rng.normal(size=(n, 6)))
+        ln.store(
+            i,
+            rng.normal(size=(n, 6)),
+            rng.uniform(-1, 1, (n, 4)),
+            rng.normal(size=n),
+            rng.normal(size=(n, 6)),
+        )
     assert ln.ready() == [True, False]
     opt_keys = ("exp_avg", "exp_avg_sq")
     snap = {

@@ -23,8 +23,13 @@ def tiny(kind: str, **kw: object) -> LearnerConfig:
     cls = LearnerConfig.registry[kind]
     if cls is RandomConfig:
         return cls(replay_capacity=64)
-    base = dict(actor=NetConfig(hidden=(6, 3), out_init=0.01), critic=NetConfig(hidden=(8, 4)),
-                batch_size=8, learning_starts=8, replay_capacity=64)
+    base = dict(
+        actor=NetConfig(hidden=(6, 3), out_init=0.01),
+        critic=NetConfig(hidden=(8, 4)),
+        batch_size=8,
+        learning_starts=8,
+        replay_capacity=64,
+    )
     base.update(kw)
     return cls(**base)
 
@@ -32,8 +37,13 @@ def tiny(kind: str, **kw: object) -> LearnerConfig:
 def fill(ln: object, obs: list[int], act: list[int], n: int, seed: int = 0) -> None:
     rng = np.random.default_rng(seed)
     for i in range(len(obs)):
-        ln.store(i, rng.normal(size=(n, sum(obs))), rng.uniform(-1, 1, (n, sum(act))),  # type: ignore[attr-defined]
-                 rng.normal(size=n), rng.normal(size=(n, sum(obs))))
+        ln.store(
+            i,
+            rng.normal(size=(n, sum(obs))),
+            rng.uniform(-1, 1, (n, sum(act))),  # type: ignore[attr-defined]
+            rng.normal(size=n),
+            rng.normal(size=(n, sum(obs))),
+        )
 
 
 def test_paper_actor_vector_is_986_numbers() -> None:
@@ -95,8 +105,9 @@ def test_policy_params_is_a_copy_of_the_current_actor() -> None:
 
 def test_act_uses_each_agents_own_actor_and_clips() -> None:
     obs, act = [3, 2], [2, 1]
-    ln = build_learners(tiny("3dpg", exploration=ExplorationConfig(kind="gaussian", sigma=50.0)),
-                        obs, act, seed=4)
+    ln = build_learners(
+        tiny("3dpg", exploration=ExplorationConfig(kind="gaussian", sigma=50.0)), obs, act, seed=4
+    )
     s = [np.array([0.5, -1.0, 2.0]), np.array([1.0, 0.0])]
     greedy = ln.act(s, explore=False)
     assert all(a.dtype == np.float32 for a in greedy)

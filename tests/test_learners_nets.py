@@ -43,13 +43,14 @@ def test_init_schemes_and_padding() -> None:
     assert w1[0, :5].abs().max() <= 1 / math.sqrt(5) and b1.abs().max() > 0
 
 
-def _reference(rows: torch.Tensor, layout: MlpLayout, x: torch.Tensor, act: str,
-               out_act: str | None) -> torch.Tensor:
+def _reference(
+    rows: torch.Tensor, layout: MlpLayout, x: torch.Tensor, act: str, out_act: str | None
+) -> torch.Tensor:
     """Plain per-network forward (x @ W + b), differentiable in ``rows``."""
     outs = []
     for t in range(rows.shape[0]):
         h = x[t]
-        layers = layout.layers(rows[t:t + 1])
+        layers = layout.layers(rows[t : t + 1])
         for k, (w, b) in enumerate(layers):
             h = h @ w[0] + b[0, 0]
             if k < len(layers) - 1:
@@ -70,8 +71,15 @@ def test_reference_backward_matches_autograd(act: str, out_act: str | None) -> N
     g = torch.randn(3, 7, 3, dtype=torch.float64)
     cache = mlp_forward(layout.layers(rows), x, act, out_act)
     grads = torch.zeros_like(rows)
-    dx = mlp_backward(layout.layers(rows), cache, g, act, out_act, grads=layout.layers(grads),
-                      input_rows=slice(1, 3))
+    dx = mlp_backward(
+        layout.layers(rows),
+        cache,
+        g,
+        act,
+        out_act,
+        grads=layout.layers(grads),
+        input_rows=slice(1, 3),
+    )
     r = rows.clone().requires_grad_()
     xr = x.clone().requires_grad_()
     out = _reference(r, layout, xr, act, out_act)
@@ -110,8 +118,17 @@ def test_mlp_pass_sharing_buffers_reads_its_own_weights() -> None:
     layout = MlpLayout((3, 8, 1))
     both = torch.randn(4, layout.n_params)
     big = MlpPass(layout, both, 6, "gelu", None, n_back=2, grads=torch.zeros(2, layout.n_params))
-    small = MlpPass(layout, both[:2], 6, "gelu", None, n_back=2, input_grad=True, like=big,
-                    out=torch.empty(2, 6, 1))
+    small = MlpPass(
+        layout,
+        both[:2],
+        6,
+        "gelu",
+        None,
+        n_back=2,
+        input_grad=True,
+        like=big,
+        out=torch.empty(2, 6, 1),
+    )
     x = torch.randn(2, 6, 3)
     small.x[..., :3] = x
     small.x[..., 3] = 1.0

@@ -12,8 +12,15 @@ def _fused_available() -> bool:
     return hasattr(torch, "_fused_adam_")
 
 
-@pytest.mark.parametrize("fused", [False, pytest.param(True, marks=pytest.mark.skipif(
-    not _fused_available(), reason="no fused Adam kernel"))])
+@pytest.mark.parametrize(
+    "fused",
+    [
+        False,
+        pytest.param(
+            True, marks=pytest.mark.skipif(not _fused_available(), reason="no fused Adam kernel")
+        ),
+    ],
+)
 def test_adam_matches_torch_adam_per_agent_with_its_own_step_count(fused: bool) -> None:
     torch.manual_seed(0)
     d, n = 3, 50
@@ -37,8 +44,15 @@ def test_adam_matches_torch_adam_per_agent_with_its_own_step_count(fused: bool) 
         assert opt.steps[i] == sum(m[i] for m in masks)
 
 
-@pytest.mark.parametrize("fused", [False, pytest.param(True, marks=pytest.mark.skipif(
-    not _fused_available(), reason="no fused Adam kernel"))])
+@pytest.mark.parametrize(
+    "fused",
+    [
+        False,
+        pytest.param(
+            True, marks=pytest.mark.skipif(not _fused_available(), reason="no fused Adam kernel")
+        ),
+    ],
+)
 def test_masked_agent_is_bit_identical_after_steps(fused: bool) -> None:
     torch.manual_seed(1)
     opt = BatchedAdam(torch.randn(2, 20), 0.9, 0.999, 1e-8, fused=fused)

@@ -27,7 +27,9 @@ def tiny(kind: str) -> LearnerConfig:
     return cls(
         actor=NetConfig(hidden=(6, 3), out_init=0.01),
         critic=NetConfig(hidden=(9, 5)),
-        batch_size=8, learning_starts=16, replay_capacity=40,
+        batch_size=8,
+        learning_starts=16,
+        replay_capacity=40,
         optimizer=OptimizerConfig(actor_lr=0.05, critic_lr=0.05),
     )
 
@@ -106,8 +108,7 @@ def test_resume_is_bit_identical(kind: str) -> None:
 @pytest.mark.parametrize("kind", ["3dpg", "maddpg", "ddpg", "random"])
 def test_same_seed_same_run_other_seed_other_run(kind: str) -> None:
     cfg = tiny(kind)
-    logs = [episode(build_learners(cfg, OBS, ACT, seed=s), Env(0), 25)
-            for s in (5, 5, 6)]
+    logs = [episode(build_learners(cfg, OBS, ACT, seed=s), Env(0), 25) for s in (5, 5, 6)]
     assert logs[0] == logs[1]
     assert logs[0] != logs[2]
 
