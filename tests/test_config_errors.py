@@ -240,8 +240,6 @@ def test_disconnected_topology_is_rejected_before_running() -> None:
     build_traffic_network(scenario_from_dict(ok))
 
 
-
-
 @pytest.mark.parametrize(
     ("data", "path"),
     [(DISCONNECTED, "network.topology.kind"), (NOT_SQUARE, "network.topology.rows")],

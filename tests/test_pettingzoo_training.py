@@ -10,8 +10,8 @@ import pytest
 
 pytest.importorskip("mpe2")
 
-from cosim.runner import run_to_dir  # noqa: E402
-from cosim.scenario import scenario_from_dict  # noqa: E402
+from cosim.runner import run_to_dir
+from cosim.scenario import scenario_from_dict
 
 
 def test_3dpg_trains_on_mpe2_simple_spread(tmp_path: Path) -> None:

@@ -88,8 +88,9 @@ def test_check_actions_clips_and_validates() -> None:
 
 
 def test_import_does_not_load_pettingzoo() -> None:
-    code = ("import sys, cosim.tasks; "
-            "print(any(m in sys.modules for m in ('pettingzoo', 'mpe2', 'gymnasium')))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True)
+    code = (
+        "import sys, cosim.tasks; "
+        "print(any(m in sys.modules for m in ('pettingzoo', 'mpe2', 'gymnasium')))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"

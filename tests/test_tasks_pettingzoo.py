@@ -139,9 +139,10 @@ class FakeEnv:
     def __init__(self, unbounded: bool = False, truncate: bool = False) -> None:
         high = np.inf if unbounded else 3.0
         self.truncate = truncate
-        self._act = {"a": spaces.Box(-2.0, high, (2, 2), np.float64),
-                     "b": spaces.Box(np.array([0.0, 10.0], np.float32),
-                                     np.array([1.0, 20.0], np.float32))}
+        self._act = {
+            "a": spaces.Box(-2.0, high, (2, 2), np.float64),
+            "b": spaces.Box(np.array([0.0, 10.0], np.float32), np.array([1.0, 20.0], np.float32)),
+        }
         self._obs = {"a": spaces.Box(-1.0, 1.0, (3,)), "b": spaces.Discrete(4)}
         self.agents: list[str] = []
         self.t = 0

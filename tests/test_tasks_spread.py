@@ -36,8 +36,9 @@ def test_one_agent_can_be_closest_to_all_landmarks() -> None:
     agents = np.array([[0.0, 0.0], [1.0, 1.0]])
     landmarks = np.array([[0.1, 0.0], [0.0, -0.2], [-0.3, 0.0]])
     assert coverage_distance(agents, landmarks) == pytest.approx(0.2)
-    assert spread_reward(agents, landmarks, np.array([[1.0, 0.0]] * 2), False) == \
-        pytest.approx(math.exp(-0.2))
+    assert spread_reward(agents, landmarks, np.array([[1.0, 0.0]] * 2), False) == pytest.approx(
+        math.exp(-0.2)
+    )
 
 
 def test_reward_is_taken_after_the_move() -> None:
@@ -95,7 +96,8 @@ def test_mean_pairwise_angle_wraps_and_averages() -> None:
 
     assert mean_pairwise_angle(unit(0.1, 2 * math.pi - 0.1)) == pytest.approx(0.2)
     assert mean_pairwise_angle(unit(0.0, math.pi / 2, math.pi)) == pytest.approx(
-        (math.pi / 2 + math.pi + math.pi / 2) / 3)
+        (math.pi / 2 + math.pi + math.pi / 2) / 3
+    )
     assert mean_pairwise_angle(unit(1.0)) == 0.0
 
 
@@ -148,11 +150,15 @@ def test_paper_text_observation_adds_the_other_agent() -> None:
 def test_all_components_in_given_order() -> None:
     task = make(n_agents=3, n_landmarks=4, observation=("heading", "position", "others"))
     assert task.spec.obs_dims == (2 + 2 + 4,) * 3
-    obs = task.set_state([[0.1, 0.2], [-0.5, 0.5], [0.0, -1.0]], [[0.0, 0.0]] * 4,
-                         headings=[math.pi / 2, 0.0, math.pi])
+    obs = task.set_state(
+        [[0.1, 0.2], [-0.5, 0.5], [0.0, -1.0]],
+        [[0.0, 0.0]] * 4,
+        headings=[math.pi / 2, 0.0, math.pi],
+    )
     np.testing.assert_allclose(obs[2], [-1.0, 0.0, 0.0, -1.0, 0.1, 1.2, -0.5, 1.5], atol=1e-6)
-    full = SpreadConfig(n_agents=3, n_landmarks=4, observation=(
-        "landmarks", "others", "position", "heading"))
+    full = SpreadConfig(
+        n_agents=3, n_landmarks=4, observation=("landmarks", "others", "position", "heading")
+    )
     assert full.obs_dim() == 8 + 4 + 2 + 2
 
 

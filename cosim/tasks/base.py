@@ -138,7 +138,9 @@ class TaskConfig:
             return
         previous = TaskConfig.registry.get(kind)
         same = previous is not None and (previous.__module__, previous.__qualname__) == (
-            cls.__module__, cls.__qualname__)  # a module reload re-registers the same class
+            cls.__module__,
+            cls.__qualname__,
+        )  # a module reload re-registers the same class
         if previous is not None and not same:
             raise TypeError(f"KIND: {kind!r} already registered by {previous.__qualname__}")
         TaskConfig.registry[kind] = cls

@@ -41,12 +41,15 @@ class PettingZooConfig(TaskConfig):
 
     KIND = "pettingzoo"
 
-    env: str = param("mpe2.simple_spread_v4",
-                     doc="dotted module name providing parallel_env(**kwargs)")
-    kwargs: dict[str, Any] = field(default_factory=_default_kwargs,
-                                   metadata={"doc": "keyword arguments for parallel_env()"})
+    env: str = param(
+        "mpe2.simple_spread_v4", doc="dotted module name providing parallel_env(**kwargs)"
+    )
+    kwargs: dict[str, Any] = field(
+        default_factory=_default_kwargs, metadata={"doc": "keyword arguments for parallel_env()"}
+    )
     horizon: int | None = param(
-        None, doc="steps per episode; None takes the env's max_cycles", ge=1)
+        None, doc="steps per episode; None takes the env's max_cycles", ge=1
+    )
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -61,8 +64,9 @@ def _make_env(cfg: PettingZooConfig) -> Any:
     try:
         module = importlib.import_module(cfg.env)
     except ImportError as exc:
-        raise ValueError(f"env: cannot import module {cfg.env!r} ({exc}); is the "
-                         "'pettingzoo' extra installed?") from exc
+        raise ValueError(
+            f"env: cannot import module {cfg.env!r} ({exc}); is the 'pettingzoo' extra installed?"
+        ) from exc
     factory = getattr(module, "parallel_env", None)
     if not callable(factory):
         raise ValueError(f"env: module {cfg.env!r} has no parallel_env()")
@@ -95,11 +99,15 @@ class PettingZooTask:
         self._act_spaces = [self.env.action_space(a) for a in self.agent_ids]
         for a, space in zip(self.agent_ids, self._act_spaces, strict=True):
             if not isinstance(space, spaces.Box):
-                raise ValueError(f"env: agent {a!r} of {cfg.env!r} has action space {space}, "
-                                 "not a Box; use continuous actions")
+                raise ValueError(
+                    f"env: agent {a!r} of {cfg.env!r} has action space {space}, "
+                    "not a Box; use continuous actions"
+                )
             if not (np.all(np.isfinite(space.low)) and np.all(np.isfinite(space.high))):
-                raise ValueError(f"env: agent {a!r} of {cfg.env!r} has an unbounded Box "
-                                 f"{space}; cannot map [-1, 1] onto it")
+                raise ValueError(
+                    f"env: agent {a!r} of {cfg.env!r} has an unbounded Box "
+                    f"{space}; cannot map [-1, 1] onto it"
+                )
         self._low = [s.low.astype(np.float64).reshape(-1) for s in self._act_spaces]
         self._high = [s.high.astype(np.float64).reshape(-1) for s in self._act_spaces]
         self.spec = TaskSpec(
@@ -119,8 +127,7 @@ class PettingZooTask:
                 raise ValueError(f"horizon: {self.cfg.env!r} exposes no max_cycles; set it")
             return env_max
         if env_max is not None and self.cfg.horizon > env_max:
-            raise ValueError(f"horizon: {self.cfg.horizon} exceeds the env's max_cycles "
-                             f"{env_max}")
+            raise ValueError(f"horizon: {self.cfg.horizon} exceeds the env's max_cycles {env_max}")
         return self.cfg.horizon
 
     def to_env_actions(self, actions: Sequence[np.ndarray]) -> dict[str, np.ndarray]:
@@ -132,8 +139,9 @@ class PettingZooTask:
             mapped = lo + (a + 1.0) * 0.5 * (hi - lo)
             if np.issubdtype(space.dtype, np.integer):
                 mapped = np.rint(mapped)
-            out[self.agent_ids[k]] = np.clip(mapped, lo, hi).reshape(space.shape).astype(
-                space.dtype)
+            out[self.agent_ids[k]] = (
+                np.clip(mapped, lo, hi).reshape(space.shape).astype(space.dtype)
+            )
         return out
 
     def reset(self, rng: np.random.Generator) -> list[np.ndarray]:
@@ -157,8 +165,7 @@ class PettingZooTask:
     def close(self) -> None:
         self.env.close()
 
-    def _flatten(self, obs: dict[str, Any], fallback: list[np.ndarray | None]
-                 ) -> list[np.ndarray]:
+    def _flatten(self, obs: dict[str, Any], fallback: list[np.ndarray | None]) -> list[np.ndarray]:
         """Flatten each agent's observation; an agent missing from `obs` keeps `fallback`."""
         out = []
         for a, space, old in zip(self.agent_ids, self._obs_spaces, fallback, strict=True):

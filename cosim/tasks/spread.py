@@ -81,14 +81,19 @@ class SpreadConfig(TaskConfig):
     n_landmarks: int = param(3, doc="number of landmarks to cover", ge=1)
     horizon: int = param(25, doc="steps per epoch; landmarks are redrawn after each", ge=1)
     max_displacement: float = param(
-        0.1, doc="largest move per step and axis; action 1 maps to this", gt=0.0, le=2.0)
+        0.1, doc="largest move per step and axis; action 1 maps to this", gt=0.0, le=2.0
+    )
     coordination: bool = param(
-        True, doc="multiply the reward by exp(-angle between agents' headings) (paper's)")
+        True, doc="multiply the reward by exp(-angle between agents' headings) (paper's)"
+    )
     reset_agents: bool = param(
-        True, doc="redraw agent positions and headings every epoch, not only landmarks")
+        True, doc="redraw agent positions and headings every epoch, not only landmarks"
+    )
     observation: tuple[str, ...] = param(
-        AUTHORS_LAYOUT, doc="local state components, in order (see module docstring)",
-        choices=OBS_COMPONENTS)
+        AUTHORS_LAYOUT,
+        doc="local state components, in order (see module docstring)",
+        choices=OBS_COMPONENTS,
+    )
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -101,8 +106,12 @@ class SpreadConfig(TaskConfig):
 
     def obs_dim(self) -> int:
         """Length of one agent's local state."""
-        sizes = {"landmarks": 2 * self.n_landmarks, "others": 2 * (self.n_agents - 1),
-                 "position": 2, "heading": 2}
+        sizes = {
+            "landmarks": 2 * self.n_landmarks,
+            "others": 2 * (self.n_agents - 1),
+            "position": 2,
+            "heading": 2,
+        }
         return sum(sizes[c] for c in self.observation)
 
     def build(self) -> SpreadTask:
@@ -136,8 +145,9 @@ def _pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
     return i, j
 
 
-def spread_reward(agents: np.ndarray, landmarks: np.ndarray, headings: np.ndarray,
-                  coordination: bool) -> float:
+def spread_reward(
+    agents: np.ndarray, landmarks: np.ndarray, headings: np.ndarray, coordination: bool
+) -> float:
     """The global reward of one state (see the module docstring)."""
     r = np.exp(-coverage_distance(agents, landmarks))
     if coordination:
@@ -151,8 +161,7 @@ class SpreadTask:
     def __init__(self, cfg: SpreadConfig) -> None:
         self.cfg = cfg
         d = cfg.obs_dim()
-        self.spec = TaskSpec(cfg.n_agents, (d,) * cfg.n_agents, (2,) * cfg.n_agents,
-                             cfg.horizon)
+        self.spec = TaskSpec(cfg.n_agents, (d,) * cfg.n_agents, (2,) * cfg.n_agents, cfg.horizon)
         self._agents: np.ndarray | None = None
         self._landmarks = np.zeros((cfg.n_landmarks, 2))
         self._headings = np.zeros((cfg.n_agents, 2))
@@ -203,8 +212,9 @@ class SpreadTask:
             self._agents = np.asarray(state["agents"], dtype=np.float64)
             self._headings = np.asarray(state["headings"], dtype=np.float64)
 
-    def set_state(self, agents: np.ndarray, landmarks: np.ndarray,
-                  headings: np.ndarray | None = None) -> list[np.ndarray]:
+    def set_state(
+        self, agents: np.ndarray, landmarks: np.ndarray, headings: np.ndarray | None = None
+    ) -> list[np.ndarray]:
         """Place agents, landmarks and (angles in rad, [D]) headings by hand; keeps the step count.
 
         For oracle tests and scripted scenarios; positions must lie in [-1, 1]^2.
@@ -213,8 +223,10 @@ class SpreadTask:
         a = np.array(agents, dtype=np.float64)
         lm = np.array(landmarks, dtype=np.float64)
         if a.shape != (self.cfg.n_agents, 2) or lm.shape != (self.cfg.n_landmarks, 2):
-            raise ValueError(f"set_state: expected agents {(self.cfg.n_agents, 2)} and "
-                             f"landmarks {(self.cfg.n_landmarks, 2)}, got {a.shape}, {lm.shape}")
+            raise ValueError(
+                f"set_state: expected agents {(self.cfg.n_agents, 2)} and "
+                f"landmarks {(self.cfg.n_landmarks, 2)}, got {a.shape}, {lm.shape}"
+            )
         if np.abs(a).max() > 1.0 or np.abs(lm).max() > 1.0:
             raise ValueError("set_state: positions must lie in [-1, 1]^2")
         self._agents, self._landmarks = a, lm
