@@ -63,8 +63,13 @@ def test_validate_default_scenario(tmp_path: Path) -> None:
     proc = cosim("validate", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     data = yaml.safe_load(proc.stdout)
-    assert data["network"]["channel"] == {"kind": "bernoulli", "p": 0.0183, "bits_per_slot": 15000}
-    assert data["traffic"]["policy_params"] == 986
+    assert data["network"]["channel"] == {
+        "kind": "bernoulli",
+        "p": pytest.approx(math.exp(-2)),
+        "bits_per_slot": 15000,
+    }
+    assert data["learner"]["kind"] == "3dpg"
+    assert data["task"]["coordination"] is True
 
 
 def test_bad_override_is_one_line_exit_2(tmp_path: Path, scenario_file: Path) -> None:
