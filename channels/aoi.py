@@ -43,15 +43,6 @@ class AoiLog:
         cols = list(zip(*self.rows, strict=True)) if self.rows else [()] * 5
         return {c: list(v) for c, v in zip(self.COLUMNS, cols, strict=True)}
 
-    def to_state(self) -> list[list[int]]:
-        return [list(r) for r in self.rows]
-
-    @classmethod
-    def from_state(cls, state: list[list[int]]) -> AoiLog:
-        out = cls()
-        out.rows = [tuple(r) for r in state]  # type: ignore[misc]
-        return out
-
 
 class ReplayWindow:
     """Which global tuples a FIFO replay memory of ``capacity`` would hold right now.

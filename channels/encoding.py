@@ -42,10 +42,6 @@ class ItemSizes:
     def tuple_bits(self) -> int:
         return self.tuple_values * self.encoding.value_bits
 
-    @property
-    def policy_bits(self) -> int:
-        return self.policy_params * self.encoding.value_bits
-
     def fragment_values(self) -> list[int]:
         """Values per fragment of one policy vector (all full except maybe the last)."""
         if self.policy_params == 0:

@@ -28,7 +28,3 @@ class Packet(NamedTuple):
     bits: int
     hops: int
     payload: Any = None
-
-    def relayed(self) -> Packet:
-        """The same packet as sent again by a relay, one hop further."""
-        return self._replace(hops=self.hops + 1)

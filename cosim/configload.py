@@ -267,27 +267,10 @@ def apply_override(data: dict[str, Any], parts: list[str], value: Any) -> None:
     node[parts[-1]] = value
 
 
-def field_docs(cls: type) -> list[tuple[str, str, Any, str]]:
-    """(name, type, default, doc) per field, for the scenario reference in docs."""
-    rows = []
-    hints = typing.get_type_hints(cls)
-    for f in dataclasses.fields(cls):
-        default = (
-            f.default
-            if f.default is not dataclasses.MISSING
-            else (
-                f.default_factory() if f.default_factory is not dataclasses.MISSING else "required"
-            )
-        )
-        rows.append((f.name, _type_name(hints[f.name]), default, f.metadata.get("doc", "")))
-    return rows
-
-
 __all__ = [
     "ConfigError",
     "apply_override",
     "build",
-    "field_docs",
     "parse_override",
     "to_dict",
 ]

@@ -49,7 +49,7 @@ def test_replay_window_oldest_is_by_step_not_by_arrival() -> None:
     assert w.oldest() == 13 and w.size == 5
 
 
-def test_aoi_log_columns_and_state() -> None:
+def test_aoi_log_columns() -> None:
     log = AoiLog()
     assert log.columns() == {c: [] for c in AoiLog.COLUMNS}
     log.add(3, 0, 1, 0, 2)
@@ -62,5 +62,3 @@ def test_aoi_log_columns_and_state() -> None:
         "kind": [0, 2],
         "ref": [2, 4],
     }
-    again = AoiLog.from_state(log.to_state())
-    assert again.rows == log.rows
