@@ -125,13 +125,16 @@ def parser() -> argparse.ArgumentParser:
     sp.set_defaults(func=cmd_bench)
 
     sp = sub.add_parser("sweep", help="run every combination of a scenario's sweep grid and seeds")
-    sp.add_argument("file")
-    sp.add_argument("--out", required=True)
-    sp.add_argument("--set", action="append", metavar="KEY=VALUE")
-    sp.add_argument("--workers", type=int, default=1)
+    sp.add_argument("file", help="scenario YAML with a sweep section")
+    sp.add_argument("--out", required=True, help="sweep directory (one run directory per run)")
+    sp.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a dotted key")
+    sp.add_argument("--workers", type=int, default=1, help="parallel runs (0: in this process)")
     sp.add_argument("--backend", choices=("local", "dask"), default="local")
-    sp.add_argument("--scheduler", help="Dask scheduler address (with --backend dask)")
-    sp.add_argument("--quiet", action="store_true")
+    sp.add_argument(
+        "--scheduler",
+        help="Dask scheduler address, e.g. tcp://host:8786 (--backend dask; workers must see --out)",
+    )
+    sp.add_argument("--quiet", action="store_true", help="no progress bar")
     sp.set_defaults(func=cmd_sweep)
 
     sp = sub.add_parser("report", help="figures and tables for a run or a sweep directory")
