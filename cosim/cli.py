@@ -132,7 +132,7 @@ def parser() -> argparse.ArgumentParser:
     sp.add_argument("--backend", choices=("local", "dask"), default="local")
     sp.add_argument(
         "--scheduler",
-        help="Dask scheduler address, e.g. tcp://host:8786 (--backend dask; workers must see --out)",
+        help="Dask scheduler address, e.g. tcp://host:8786 (workers must see --out)",
     )
     sp.add_argument("--quiet", action="store_true", help="no progress bar")
     sp.set_defaults(func=cmd_sweep)
