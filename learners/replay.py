@@ -17,6 +17,24 @@ from torch import Tensor
 __all__ = ["BatchedReplay"]
 
 
+def _first_distinct(draws: np.ndarray, batch: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per row of ``draws``: its first ``batch`` distinct values in order of appearance, and
+    how many distinct values the row has (rows with fewer than ``batch`` are padded).
+
+    A stable sort puts the earliest occurrence first within each run of equal values; the
+    positions of those first occurrences, sorted, are the order of appearance.
+    """
+    k = draws.shape[1]
+    order = np.argsort(draws, axis=1, kind="stable")
+    srt = np.take_along_axis(draws, order, axis=1)
+    first = np.ones(srt.shape, dtype=bool)
+    first[:, 1:] = srt[:, 1:] != srt[:, :-1]
+    pos = np.where(first, order, k)
+    pos.sort(axis=1)
+    keep = np.minimum(pos[:, :batch], k - 1)
+    return np.take_along_axis(draws, keep, axis=1), first.sum(axis=1)
+
+
 class BatchedReplay:
     """Ring buffers for ``n_agents`` agents, ``capacity`` rows of ``width`` numbers each."""
 
@@ -78,14 +96,16 @@ class BatchedReplay:
         draws = (u * sizes[:, None]).astype(np.int64)
         out = draws[:, :batch].copy()
         # usually the first ``batch`` draws are already distinct (one vectorised check);
-        # rows with repeats take the first ``batch`` distinct draws in a short Python scan
+        # rows with repeats take their first ``batch`` distinct draws (one vectorised pass)
         srt = np.sort(out, axis=1)
-        for i in np.flatnonzero((srt[:, 1:] == srt[:, :-1]).any(axis=1)):
-            seen: dict[int, None] = dict.fromkeys(draws[i].tolist())
-            if len(seen) >= batch:
-                out[i] = list(seen)[:batch]
-            else:
-                out[i] = torch.randperm(int(sizes[i]), generator=gen)[:batch].numpy()
+        redo = np.flatnonzero((srt[:, 1:] == srt[:, :-1]).any(axis=1))
+        if redo.size:
+            first, n_distinct = _first_distinct(draws[redo], batch)
+            for r, i in enumerate(redo.tolist()):
+                if n_distinct[r] >= batch:
+                    out[i] = first[r]
+                else:
+                    out[i] = torch.randperm(int(sizes[i]), generator=gen)[:batch].numpy()
         return out
 
     def gather(self, idx: np.ndarray) -> Tensor:
