@@ -5,8 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from learners.replay import BatchedReplay
+from learners.replay import BatchedReplay, _first_distinct
 
 
 def _rows(start: int, n: int, width: int = 3) -> torch.Tensor:
@@ -66,3 +68,18 @@ def test_sampling_is_deterministic_for_a_generator_state() -> None:
     b = rb.sample_indices(32, [True, True], torch.Generator().manual_seed(7))
     c = rb.sample_indices(32, [True, True], torch.Generator().manual_seed(8))
     assert np.array_equal(a, b) and not np.array_equal(a, c)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    rows=st.lists(st.lists(st.integers(0, 40), min_size=8, max_size=8), min_size=1, max_size=4),
+    batch=st.integers(1, 8),
+)
+def test_first_distinct_is_order_of_appearance(rows: list[list[int]], batch: int) -> None:
+    draws = np.array(rows, dtype=np.int64)
+    first, n_distinct = _first_distinct(draws, batch)
+    for r, row in enumerate(rows):
+        seen = list(dict.fromkeys(row))
+        assert n_distinct[r] == len(seen)
+        if len(seen) >= batch:
+            assert first[r].tolist() == seen[:batch]
