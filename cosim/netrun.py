@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import io
+import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -9,12 +11,14 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+import simpy
 
 from channels import ItemSizes, Network
-from channels.network import DeliveryLog
+from channels.network import PHASES, DeliveryLog
 from channels.packets import KIND_NAMES
 from cosim.analytics import aoi_frame, aoi_summary
-from cosim.outputs import write_json, write_parquet, write_text
+from cosim.configload import ConfigError
+from cosim.outputs import atomic_write_bytes, write_json, write_parquet, write_text
 from cosim.progress import Progress
 from cosim.scenario import Scenario, TrafficConfig, dump_scenario
 
@@ -33,7 +37,8 @@ def traffic_sizes(sc: Scenario, traffic: TrafficConfig) -> list[ItemSizes]:
     return [ItemSizes(traffic.policy_params, values, enc, budget) for _ in range(sc.n_agents)]
 
 
-def build_traffic_network(sc: Scenario) -> Network:
+def build_traffic_network(sc: Scenario, start_slot: int = 0) -> Network:
+    """The scenario's network fed by its traffic; ``start_slot`` > 0 when resuming."""
     traffic = sc.traffic or TrafficConfig()
     sources = None
     if traffic.sources is not None:
@@ -44,13 +49,12 @@ def build_traffic_network(sc: Scenario) -> Network:
             sc.network,
             traffic_sizes(sc, traffic),
             rng=np.random.default_rng(seeds(sc.seed)["network"]),
+            env=simpy.Environment(initial_time=PHASES * start_slot),
             sources=sources,
             replay_capacity=sc.aoi.replay_window,
             end_slot=sc.slots,
         )
     except ValueError as exc:
-        from cosim.configload import ConfigError
-
         field, _, problem = str(exc).partition(": ")
         raise ConfigError(f"network.{field}", problem) from None
 
@@ -63,17 +67,77 @@ class RunResult:
     extra: dict[str, Any]
 
 
-def run_traffic(sc: Scenario, *, progress: bool | None = None) -> RunResult:
-    """Run a network-only scenario to the end."""
-    net = build_traffic_network(sc)
+NET_CHECKPOINT = "checkpoint.npz"
+
+
+def save_traffic_checkpoint(
+    net: Network, sc: Scenario, path: Path, steps: int, wall: float
+) -> None:
+    """The network after ``steps`` steps, atomically, as one ``.npz`` (no pickles)."""
+    from channels.state import network_state
+
+    state, arrays = network_state(net)
+    meta = {"config": dump_scenario(sc), "steps_done": steps, "wall_s": wall, "network": state}
+    buf = io.BytesIO()
+    np.savez(buf, __meta__=np.array(json.dumps(meta)), **arrays)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def load_traffic_checkpoint(sc: Scenario, path: Path) -> tuple[Network, int, float]:
+    """Rebuild the network saved in ``path``: (network, steps done, wall seconds so far)."""
+    from channels.state import load_network_state
+
+    if not path.is_file():
+        raise ConfigError(
+            "--resume", f"no checkpoint in {path.parent} (set traffic.checkpoint_every)"
+        )
+    with np.load(path, allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    meta = json.loads(str(arrays.pop("__meta__")))
+    if meta["config"] != dump_scenario(sc):
+        raise ConfigError("--resume", f"the scenario differs from the one checkpointed in {path}")
+    steps = int(meta["steps_done"])
+    net = build_traffic_network(sc, start_slot=steps * sc.network.slots_per_step)
+    load_network_state(net, meta["network"], arrays)
+    return net, steps, float(meta["wall_s"])
+
+
+def _stops(steps: int, done: int, every: int) -> list[int]:
+    """Step counts to run to: a hundred progress updates plus the checkpoints."""
+    marks = {max(1, steps * c // 100) for c in range(1, 101)}
+    if every:
+        marks.update(range(every, steps, every))
+    return sorted(m for m in marks if m > done)
+
+
+def run_traffic(
+    sc: Scenario,
+    *,
+    progress: bool | None = None,
+    checkpoint: Path | None = None,
+    resume: bool = False,
+) -> RunResult:
+    """Run a network-only scenario to the end, checkpointing into ``checkpoint`` every
+    ``traffic.checkpoint_every`` steps; ``resume`` continues from that file."""
+    every = (sc.traffic or TrafficConfig()).checkpoint_every if checkpoint else 0
+    if resume:
+        assert checkpoint is not None
+        net, done, wall_before = load_traffic_checkpoint(sc, checkpoint)
+    else:
+        net, done, wall_before = build_traffic_network(sc), 0, 0.0
+    k = sc.network.slots_per_step
     t0 = time.perf_counter()
-    slots = sc.slots
-    chunks = 100
     with Progress(sc.steps, f"{sc.name}", enabled=progress) as bar:
-        for end in sorted({max(1, slots * c // chunks) for c in range(1, chunks + 1)}):
-            net.run_slots(end)
-            bar.update(end // sc.network.slots_per_step)
-    return RunResult(net, sc.steps, time.perf_counter() - t0, {})
+        bar.update(done)
+        for step in _stops(sc.steps, done, every):
+            net.run_slots(step * k)
+            bar.update(step)
+            if every and step % every == 0 and step < sc.steps:
+                wall = wall_before + time.perf_counter() - t0
+                save_traffic_checkpoint(net, sc, checkpoint, step, wall)  # type: ignore[arg-type]
+    wall = wall_before + time.perf_counter() - t0
+    extra = {"resumed_from_step": done} if resume else {}
+    return RunResult(net, sc.steps, wall, extra)
 
 
 def deliveries_frame(log: DeliveryLog) -> pd.DataFrame:
@@ -130,11 +194,15 @@ def network_summary(sc: Scenario, res: RunResult) -> dict[str, Any]:
 
 
 def write_network_outputs(sc: Scenario, res: RunResult, out: Path) -> dict[str, Any]:
-    """config.yaml, deliveries.parquet, aoi.parquet; summary.json last (the completion mark)."""
+    """config.yaml, deliveries.parquet, aoi.parquet; summary.json last (the completion mark).
+
+    A checkpoint left by the run is removed afterwards: it would only duplicate the logs.
+    """
     out.mkdir(parents=True, exist_ok=True)
     write_text(out / "config.yaml", dump_scenario(sc))
     write_parquet(out / "deliveries.parquet", deliveries_frame(res.network.deliveries))
     write_parquet(out / "aoi.parquet", aoi_frame(res.network.aoi))
     summary = network_summary(sc, res)
     write_json(out / "summary.json", summary)
+    (out / NET_CHECKPOINT).unlink(missing_ok=True)
     return summary

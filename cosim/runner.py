@@ -19,9 +19,7 @@ def run_to_dir(
         from cosim.lockstep import run_learning
 
         return run_learning(sc, out, resume=resume, progress=progress)
-    if resume:
-        raise ConfigError("--resume", "network-only runs are not checkpointed; run them again")
-    from cosim.netrun import run_traffic, write_network_outputs
+    from cosim.netrun import NET_CHECKPOINT, run_traffic, write_network_outputs
 
-    res = run_traffic(sc, progress=progress)
+    res = run_traffic(sc, progress=progress, checkpoint=out / NET_CHECKPOINT, resume=resume)
     return write_network_outputs(sc, res, out)

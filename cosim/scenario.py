@@ -33,6 +33,10 @@ class TrafficConfig:
     sources: tuple[int, ...] | None = field(
         default=None, metadata={"doc": "agents that produce traffic (default: all)"}
     )
+    checkpoint_every: int = field(
+        default=0,
+        metadata={"doc": "write a resumable checkpoint every K steps (0: never)", "ge": 0},
+    )
 
 
 @dataclass(frozen=True)

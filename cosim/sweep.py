@@ -303,10 +303,14 @@ def _one_thread() -> None:
 
 
 def _has_checkpoint(learning: bool, d: Path) -> bool:
-    """Whether a partial learning run left a checkpoint (then it continues from there)."""
-    from cosim.lockstep import CHECKPOINT
+    """Whether a partial run left a checkpoint (then it continues from there)."""
+    if learning:
+        from cosim.lockstep import CHECKPOINT
 
-    return learning and (d / CHECKPOINT).is_file()
+        return (d / CHECKPOINT).is_file()
+    from cosim.netrun import NET_CHECKPOINT
+
+    return (d / NET_CHECKPOINT).is_file()
 
 
 def _run_or_continue(sc: Scenario, out: Path) -> dict[str, Any]:

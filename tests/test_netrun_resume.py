@@ -1,0 +1,124 @@
+"""Network-only runs stop and resume: the resumed run's results equal an uninterrupted one."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+import pytest
+
+from channels.network import Network
+from cosim.configload import ConfigError
+from cosim.netrun import NET_CHECKPOINT
+from cosim.runner import run_to_dir
+from cosim.scenario import Scenario, scenario_from_dict
+
+TIMING = {"wall_s", "agent_slots_per_s", "resumed_from_step"}
+
+
+def scenario(network: dict[str, Any], steps: int = 300, every: int = 40) -> Scenario:
+    return scenario_from_dict(
+        {
+            "name": "resume",
+            "seed": 3,
+            "steps": steps,
+            "network": network,
+            "traffic": {
+                "policy_params": 500,
+                "state_dim": 6,
+                "action_dim": 2,
+                "checkpoint_every": every,
+            },
+        }
+    )
+
+
+NETWORKS = {
+    "grid-flooding": {
+        "topology": {"kind": "grid", "n_agents": 9},
+        "channel": {"kind": "bernoulli", "p": 0.4, "bits_per_slot": 8000},
+        "routing": {"kind": "flooding"},
+    },
+    "delay-and-slots": {  # deliveries still in flight at the checkpoint
+        "topology": {"kind": "line", "n_agents": 4},
+        "channel": {"kind": "bernoulli", "p": 0.5, "bits_per_slot": 8000},
+        "routing": {"kind": "flooding"},
+        "delay_slots": 5,
+        "slots_per_step": 2,
+    },
+    "erasure-acks": {  # retransmission state
+        "topology": {"kind": "star", "n_agents": 4},
+        "channel": {"kind": "erasure", "q": 0.5, "ack": True, "bits_per_slot": 8000},
+        "routing": {"kind": "flooding"},
+    },
+}
+
+
+class Crash(RuntimeError):
+    pass
+
+
+def crash_after(monkeypatch: pytest.MonkeyPatch, slot: int) -> None:
+    """Make the run die once it is asked to go past ``slot``."""
+    original = Network.run_slots
+
+    def run_slots(self: Network, end_slot: int) -> None:
+        if end_slot > slot:
+            raise Crash
+        original(self, end_slot)
+
+    monkeypatch.setattr(Network, "run_slots", run_slots)
+
+
+@pytest.mark.parametrize("name", sorted(NETWORKS))
+def test_resume_after_crash_equals_uninterrupted(
+    name: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    sc = scenario(NETWORKS[name])
+    full = run_to_dir(sc, tmp_path / "full", progress=False)
+
+    cut = tmp_path / "cut"
+    with monkeypatch.context() as m:
+        crash_after(m, 130 * sc.network.slots_per_step)
+        with pytest.raises(Crash):
+            run_to_dir(sc, cut, progress=False)
+    assert (cut / NET_CHECKPOINT).is_file()
+    assert not (cut / "summary.json").exists()
+
+    resumed = run_to_dir(sc, cut, resume=True, progress=False)
+    assert resumed["resumed_from_step"] == 120
+    for f in ("deliveries.parquet", "aoi.parquet"):
+        pd.testing.assert_frame_equal(
+            pd.read_parquet(tmp_path / "full" / f), pd.read_parquet(cut / f)
+        )
+    strip = lambda s: {k: v for k, v in s.items() if k not in TIMING}  # noqa: E731
+    assert strip(json.loads((cut / "summary.json").read_text())) == strip(full)
+    assert not (cut / NET_CHECKPOINT).exists()  # the finished run's logs replace it
+
+
+def test_checkpointing_does_not_change_results(tmp_path: Path) -> None:
+    net = NETWORKS["grid-flooding"]
+    run_to_dir(scenario(net, every=0), tmp_path / "plain", progress=False)
+    run_to_dir(scenario(net, every=7), tmp_path / "ckpt", progress=False)
+    for f in ("deliveries.parquet", "aoi.parquet"):
+        assert (tmp_path / "plain" / f).read_bytes() == (tmp_path / "ckpt" / f).read_bytes()
+
+
+def test_resume_without_checkpoint_is_a_user_error(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match="--resume: no checkpoint"):
+        run_to_dir(scenario(NETWORKS["grid-flooding"]), tmp_path / "none", resume=True)
+
+
+def test_resume_with_another_scenario_is_refused(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    sc = scenario(NETWORKS["grid-flooding"])
+    with monkeypatch.context() as m:
+        crash_after(m, 100)
+        with pytest.raises(Crash):
+            run_to_dir(sc, tmp_path / "cut", progress=False)
+    other = scenario(NETWORKS["grid-flooding"], steps=400)
+    with pytest.raises(ConfigError, match="scenario differs"):
+        run_to_dir(other, tmp_path / "cut", resume=True, progress=False)
