@@ -53,7 +53,7 @@ class ReplayWindow:
     push costs O(log runs) however full the window is.
     """
 
-    __slots__ = ("_heap", "_next_id", "capacity", "fifo", "size")
+    __slots__ = ("_heap", "_next_id", "_oldest", "capacity", "fifo", "size")
 
     def __init__(self, capacity: int) -> None:
         self.capacity = capacity
@@ -61,38 +61,46 @@ class ReplayWindow:
         self._heap: list[tuple[int, int]] = []  # (start, id), maybe stale
         self._next_id = 0
         self.size = 0
+        self._oldest: int | None = None
 
-    def push(self, runs: list[Run]) -> None:
+    def push(self, runs: list[Run]) -> int | None:
+        """Add runs in arrival order and evict beyond capacity; returns the new ``oldest()``
+        when the push changed it, else None."""
+        fifo, heap = self.fifo, self._heap
+        rid, size = self._next_id, self.size
         for a, b in runs:
-            rid = self._next_id
-            self._next_id += 1
-            self.fifo.append([a, b, rid])
-            heapq.heappush(self._heap, (a, rid))
-            self.size += b - a
-        excess = self.size - self.capacity
+            fifo.append([a, b, rid])
+            heapq.heappush(heap, (a, rid))
+            rid += 1
+            size += b - a
+        self._next_id = rid
+        excess = size - self.capacity
         while excess > 0:
-            run = self.fifo[0]
+            run = fifo[0]
             take = min(excess, run[1] - run[0])
             run[0] += take
-            self.size -= take
+            size -= take
             excess -= take
             if run[0] == run[1]:
-                self.fifo.popleft()
+                fifo.popleft()
+        self.size = size
+        # Only the first run can be partly evicted, so it is read directly; the heap answers
+        # for the others once the entries of the runs up to the first are dropped.
+        if not fifo:
+            self._oldest = None
+            return None
+        first = fifo[0]
+        while heap and heap[0][1] <= first[2]:
+            heapq.heappop(heap)
+        oldest = heap[0][0] if heap and heap[0][0] < first[0] else first[0]
+        if oldest == self._oldest:
+            return None
+        self._oldest = oldest
+        return oldest
 
     def oldest(self) -> int | None:
-        if not self.fifo:
-            return None
-        heap = self._heap
-        first_id = self.fifo[0][2]
-        while True:
-            a, rid = heap[0]
-            if rid < first_id:  # that run left the window
-                heapq.heappop(heap)
-                continue
-            if rid == first_id and self.fifo[0][0] != a:  # partly evicted: re-key
-                heapq.heapreplace(heap, (self.fifo[0][0], rid))
-                continue
-            return a
+        """Step of the oldest sample in the window (None when empty), kept by ``push``."""
+        return self._oldest
 
     def to_state(self) -> dict[str, object]:
         return {"capacity": self.capacity, "fifo": [[r[0], r[1]] for r in self.fifo]}

@@ -74,21 +74,41 @@ class IntervalSet:
             return [(a, b)]
         lo = bisect_left(ends, a)  # first run that ends at or after a (may touch)
         hi = bisect_right(starts, b)  # runs starting at or before b (may touch)
+        if lo == hi:  # touches no run
+            starts.insert(lo, a)
+            ends.insert(lo, b)
+            return [(a, b)]
         new: list[Run] = []
         cur = a
         for k in range(lo, hi):
-            s, e = starts[k], ends[k]
+            s = starts[k]
             if s > cur:
-                new.append((cur, min(s, b)))
-            cur = max(cur, e)
+                new.append((cur, s if s < b else b))
+            e = ends[k]
+            if e > cur:
+                cur = e
         if cur < b:
             new.append((cur, b))
-        if lo < hi:
-            a = min(a, starts[lo])
-            b = max(b, ends[hi - 1])
-        starts[lo:hi] = [a]
-        ends[lo:hi] = [b]
+        s, e = starts[lo], ends[hi - 1]
+        starts[lo:hi] = [a if a < s else s]
+        ends[lo:hi] = [b if b > e else e]
         return new
+
+    def add_top(self, a: int, b: int, lo: int) -> None:
+        """Add ``[a, b)`` and drop every member < ``lo``: one call for a sliding queue that
+        grows at the top (then ``a`` is at or above every member and no search is needed)."""
+        starts, ends = self._a, self._b
+        if b <= a:
+            pass
+        elif not starts or a > ends[-1]:
+            starts.append(a)
+            ends.append(b)
+        elif a == ends[-1]:
+            ends[-1] = b
+        else:
+            self.add(a, b)
+        if starts and starts[0] < lo:
+            self.discard_below(lo)
 
     def update(self, runs: Iterable[Run]) -> None:
         for a, b in runs:

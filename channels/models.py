@@ -10,7 +10,8 @@ Each model answers two questions for the network:
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from functools import partial
 
 import numpy as np
 
@@ -38,12 +39,14 @@ class GapSampler:
         self.buf: list[int] = []
 
     def next(self) -> int:
+        buf = self.buf
+        if buf:
+            return buf.pop()
         if self.p <= 0.0:
             return NEVER
         if self.p >= 1.0:
             return 1
-        if not self.buf:
-            self.buf = self.rng.geometric(self.p, _BLOCK)[::-1].tolist()
+        self.buf = self.rng.geometric(self.p, _BLOCK)[::-1].tolist()
         return self.buf.pop()
 
     def to_state(self) -> list[int]:
@@ -77,6 +80,10 @@ class ChannelModel:
 
     def gap(self, node: int) -> int:
         return 1
+
+    def gap_source(self, node: int) -> Callable[[], int]:
+        """``gap(node)`` as a function of no arguments, for the access loop of ``node``."""
+        return partial(self.gap, node)
 
     def hear(
         self, slot: int, txs: Sequence[Transmission], nbrs: Sequence[Sequence[int]]
@@ -114,6 +121,11 @@ class BernoulliChannel(ChannelModel):
 
     def gap(self, node: int) -> int:
         return self.samplers[node].next()
+
+    def gap_source(self, node: int) -> Callable[[], int]:
+        if type(self).gap is not BernoulliChannel.gap:  # a subclass draws its own gaps
+            return super().gap_source(node)
+        return self.samplers[node].next  # one call per access instead of two
 
     def to_state(self) -> dict[str, object]:
         return {"buffers": [s.to_state() for s in self.samplers]}

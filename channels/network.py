@@ -18,10 +18,12 @@ import gc
 from collections import deque
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
+from operator import attrgetter, itemgetter
 from typing import Any
 
 import numpy as np
 import simpy
+from simpy.events import NORMAL
 
 from channels.aoi import AoiLog
 from channels.config import NetworkConfig
@@ -33,6 +35,8 @@ from channels.topology import neighbours
 
 ACT, SEND, DELIVER, TRAIN = 0, 1, 2, 3
 PHASES = 4
+_sender = itemgetter(0)
+_bits = attrgetter("bits")
 
 
 @contextmanager
@@ -169,34 +173,62 @@ class Network:
                     self._link_down.setdefault(key, []).append((o.start, o.end))
         self._has_outages = bool(cfg.outages)
         self._attempts: dict[int, tuple[set[int], int]] = {}  # id(packet) -> (missing, tries)
+        broadcast = (
+            type(self.channel).hear in (ChannelModel.hear, IdealChannel.hear)
+            and not self._has_outages
+            and not self.channel.acks
+            and cfg.delay_slots == 0
+        )
+        self._flush = self._broadcast_flusher() if broadcast else self._flush_general
         self.next_access = [self.channel.first_access(i) for i in range(n)]
-        for i in range(n):
-            self.env.process(self._access_loop(i))
+        # the first accesses are scheduled when the kernel starts, after any state load
+        self.env.timeout(0).callbacks.append(self._start_access)
 
     # ------------------------------------------------------------------ processes
-    def _access_loop(self, i: int):  # type: ignore[no-untyped-def]
+    def _start_access(self, _event: simpy.Event) -> None:
         env = self.env
-        node = self.nodes[i]
-        gap = self.channel.gap
+        for i, t in enumerate(self.next_access):
+            if t < self.end_slot:
+                env.timeout(PHASES * t + SEND - env.now).callbacks.append(self._on_access(i))
+
+    def _on_access(self, i: int) -> Callable[[simpy.Event], None]:
+        """Node i's access opportunities, as the callback of one SimPy event per node that
+        is scheduled again for each next access (cheaper than a process resuming on a new
+        Timeout per access: this runs once per node and slot with channel access)."""
+        schedule = self.env.schedule
+        select = self.nodes[i].select
+        gap = self.channel.gap_source(i)
         k = self.k
         budget = self.budget
         pending, due = self.pending, self.due
         payload = self.policy_payload
-        while True:
-            t = self.next_access[i]
-            if t >= self.end_slot:
-                return
-            yield env.timeout(PHASES * t + SEND - env.now)
+        next_access = self.next_access
+        end_slot = self.end_slot
+        flush = self._flush
+        down = self._node_down[i]
+        net = self
+
+        def on_access(event: simpy.Event) -> None:
+            t = next_access[i]
             if (pending and pending[0][0] < t) or (due and due[0][0] < t):
-                self.flush(t)
-            if not (self._has_outages and self._down(i, t)):
-                pkts = node.select(t // k, budget, payload)
+                flush(t)
+            if not (down and any(a <= t < b for a, b in down)):
+                pkts = select(t // k, budget, payload)
                 if pkts:
+                    # counted when sent; every send is resolved before anything reads these
+                    net.sent_packets += len(pkts)
+                    net.sent_bits += sum(map(_bits, pkts))
                     if pending and pending[-1][0] == t:
                         pending[-1][1].append((i, pkts))
                     else:
                         pending.append((t, [(i, pkts)]))
-            self.next_access[i] = t + gap(i)
+            t_next = t + gap()
+            next_access[i] = t_next
+            if t_next < end_slot:
+                event.callbacks = [on_access]
+                schedule(event, NORMAL, PHASES * (t_next - t))
+
+        return on_access
 
     def flush(self, before_slot: int) -> None:
         """Resolve and deliver everything sent in slots before ``before_slot``.
@@ -206,6 +238,9 @@ class Network:
         SimPy event per slot, the slot is resolved by whatever reads next (a node's
         next access, a training step, the end of the run), in slot order.
         """
+        self._flush(before_slot)
+
+    def _flush_general(self, before_slot: int) -> None:
         pending, due = self.pending, self.due
         delay = self.cfg.delay_slots
         while pending and pending[0][0] < before_slot:
@@ -219,16 +254,45 @@ class Network:
             slot, heard = due.popleft()
             self._deliver(slot, heard)
 
+    def _broadcast_flusher(self) -> Callable[[int], None]:
+        """``flush`` when every neighbour hears every packet at the end of its slot (no
+        channel draws, losses, acks or delay): the common case, delivered straight from
+        the transmissions without the list of (sender, receiver, packet) triples, in the
+        order of ``ChannelModel.hear``; a closure, as it runs at nearly every access."""
+        pending = self.pending
+        nbrs, k = self.nbrs, self.k
+        receivers = [node.receive for node in self.nodes]
+        on_policy, on_tuples = self.on_policy, self.on_tuples
+        record = self._record_delivery()
+
+        def flush(before_slot: int) -> None:
+            while pending and pending[0][0] < before_slot:
+                slot, txs = pending.popleft()
+                if len(txs) > 1:
+                    txs.sort(key=_sender)
+                step = slot // k
+                for sender, pkts in txs:
+                    for r in nbrs[sender]:
+                        receive = receivers[r]
+                        for pkt in pkts:
+                            new = receive(pkt, sender, step, on_policy, on_tuples)
+                            kind, j, seq, frag, count, bits, hops, _ = pkt
+                            record((slot, r, j, sender, kind, seq, frag, count, hops, bits, new))
+
+        return flush
+
+    def _record_delivery(self) -> Callable[[tuple[int, ...]], None]:
+        """Where delivery rows go: the log, or a sink keeping nothing (``deque(maxlen=0)``)."""
+        if self.cfg.record_deliveries:
+            return self.deliveries.rows.append
+        return deque(maxlen=0).append
+
     def _down(self, node: int, slot: int) -> bool:
         return any(a <= slot < b for a, b in self._node_down[node])
 
     def _resolve(self, slot: int, txs: list[Transmission]) -> list[tuple[int, int, Packet]]:
         if len(txs) > 1:
-            txs.sort(key=lambda tx: tx[0])
-        for _, pkts in txs:
-            self.sent_packets += len(pkts)
-            for p in pkts:
-                self.sent_bits += p.bits
+            txs.sort(key=_sender)
         heard = self.channel.hear(slot, txs, self.nbrs)
         if not isinstance(heard, list):
             heard = list(heard)
@@ -264,25 +328,11 @@ class Network:
         step = slot // self.k
         nodes = self.nodes
         on_policy, on_tuples = self.on_policy, self.on_tuples
-        rows = self.deliveries.rows if self.cfg.record_deliveries else None
+        record = self._record_delivery()
         for sender, r, pkt in heard:
             new = nodes[r].receive(pkt, sender, step, on_policy, on_tuples)
-            if rows is not None:
-                rows.append(
-                    (
-                        slot,
-                        r,
-                        pkt.origin,
-                        sender,
-                        pkt.kind,
-                        pkt.seq,
-                        pkt.frag,
-                        pkt.count,
-                        pkt.hops,
-                        pkt.bits,
-                        new,
-                    )
-                )
+            kind, j, seq, frag, count, bits, hops, _ = pkt
+            record((slot, r, j, sender, kind, seq, frag, count, hops, bits, new))
 
     # ------------------------------------------------------------------ driving
     def run_slots(self, end_slot: int) -> None:

@@ -18,15 +18,17 @@ are those of steps <= n, so the node costs nothing between its transmissions.
 from __future__ import annotations
 
 from collections.abc import Callable
+from operator import itemgetter, neg
 from typing import Any
 
 from channels.aoi import DATA_AGE, GLOBAL_AGE, POLICY_AGE, REPLAY_AGE, AoiLog, ReplayWindow
 from channels.config import AlternateScheduleConfig, RoutingConfig, ScheduleConfig
 from channels.encoding import ItemSizes
 from channels.intervals import IntervalSet, Run
-from channels.packets import DATA, POLICY, Packet
+from channels.packets import DATA, POLICY, Packet, new_packet
 
 _FULL = "full"  # the next packet does not fit in what is left of the budget
+_INF = float("inf")
 PolicyHook = Callable[[int, int, int, Any, int], None]
 TupleHook = Callable[[int, list[Run], int], None]
 
@@ -68,8 +70,9 @@ class Node:
         # routing
         self.flooding = routing.kind == "flooding"
         self.relay_order = routing.relay_order
+        self.relay_newest_first = routing.relay_order != "fifo"  # within one origin
         self.relay_share = routing.relay_share
-        self.relay_from = relay_from
+        self.relay_from = relay_from if self.flooding else frozenset()
         self.relay_max_age = routing.relay_max_age
         self.horizon = horizon
         # own traffic
@@ -80,12 +83,14 @@ class Node:
         self.own_queue = IntervalSet()
         self.own_upto = 0
         # relay buffers
+        # relay_pol and relay_stamps are kept in order of (last) arrival: the freshest last
         self.relay_pol: dict[int, list[Any]] = {}  # origin -> [version, snapshot, arrival, hops]
         self.relay_tx: list[Any] | None = None  # [origin, version, next fragment, snapshot, hops]
         self.last_relayed = nid
         self.last_relayed_data = nid
         self.relay_data: dict[int, IntervalSet] = {}
         self.relay_stamps: dict[int, list[int]] = {}  # origin -> [first, last arrival, newest]
+        self.relay_floor = -1  # at most every relay_stamps[j][2] (see _pick_relay_data)
         self.relay_hops: dict[int, int] = {}
         self.arrivals = 0
         # knowledge
@@ -93,6 +98,7 @@ class Node:
         self.pol_partial: dict[int, list[int]] = {}
         self.data_max = [-1] * n
         self.data_have: list[IntervalSet] = [IntervalSet() for _ in range(n)]
+        self.peers = [k for k in range(n) if k != nid]  # whose tuples a global tuple needs
         self.global_max = -1
         self.n_complete = 0
         self.replay = ReplayWindow(replay_capacity)
@@ -107,12 +113,6 @@ class Node:
         self.retx: list[list[Any]] = []
 
     # ------------------------------------------------------------------ what is waiting
-    def _refresh_own(self, step: int) -> None:
-        if self.has_tuples and self.own_upto <= step:
-            self.own_queue.add(self.own_upto, step + 1)
-            self.own_upto = step + 1
-            self.own_queue.discard_below(step + 1 - self.queue_cap)
-
     def _own_policy_ready(self, step: int) -> bool:
         return (
             self.nfrag > 0
@@ -134,7 +134,9 @@ class Node:
         self, step: int, budget: float, payload: Callable[[int], Any] | None
     ) -> list[Packet]:
         """The packets this node sends in a slot of ``step`` with ``budget`` bits."""
-        self._refresh_own(step)
+        if self.has_tuples and self.own_upto <= step:  # own tuples up to this step wait
+            self.own_queue.add_top(self.own_upto, step + 1, step + 1 - self.queue_cap)
+            self.own_upto = step + 1
         out: list[Packet] = []
         room = budget
         if self.retx:
@@ -166,11 +168,13 @@ class Node:
                         return
                     self.phase, self.batch_left = DATA, self.batch
                     continue
-                pkt, done = got  # type: ignore[misc]
+                pkt, next_bits = got  # type: ignore[misc]
                 out.append(pkt)
                 room -= pkt.bits
-                if done:
+                if not next_bits:
                     self.phase, self.batch_left = DATA, self.batch
+                elif next_bits > room:
+                    return
             else:
                 got = self._data_packet(step, room, self.batch_left)
                 if got is _FULL:
@@ -202,7 +206,10 @@ class Node:
                 got = self._policy_packet(step, room, payload)
                 if got is None or got is _FULL:
                     return
-                pkt = got[0]  # type: ignore[index]
+                pkt, next_bits = got  # type: ignore[misc]
+                if next_bits > room - pkt.bits:
+                    out.append(pkt)
+                    return
             else:
                 got = self._data_packet(step, room, 1 << 62)
                 if got is None or got is _FULL:
@@ -213,19 +220,22 @@ class Node:
 
     def _policy_packet(
         self, step: int, room: float, payload: Callable[[int], Any] | None
-    ) -> tuple[Packet, bool] | str | None:
+    ) -> tuple[Packet, int] | str | None:
+        """The next fragment of the current or a new policy unit, with the size of the
+        fragment after it (0 when the unit is complete), so that a caller can stop when it
+        would not fit instead of asking again; ``_FULL`` when the fragment does not fit."""
         unit = self.pol_unit
         if unit is None:
             own_ok = self._own_policy_ready(step)
-            relay_ok = bool(self.relay_pol)
-            if not own_ok and not relay_ok:
+            relay_pol = self.relay_pol
+            if not own_ok and not relay_pol:
                 return None
-            if relay_ok and (not own_ok or self._prefer_relay(self.counts[0], self.counts[1])):
-                stamps = {j: [e[2], e[2], e[0]] for j, e in self.relay_pol.items()}
-                unit = self._pick(stamps, self.last_relayed)
+            if relay_pol and (not own_ok or self._prefer_relay(self.counts[0], self.counts[1])):
+                # an entry is [version, snapshot, arrival, hops]: one arrival per version
+                unit = self._pick(relay_pol, 2, 0, self.last_relayed)
                 if self.frag_bits_of[unit][0] > room:
                     return _FULL
-                v, snap, _arrival, hops = self.relay_pol.pop(unit)
+                v, snap, _arrival, hops = relay_pol.pop(unit)
                 self.relay_tx = [unit, v, 0, snap, hops + 1]
                 self.last_relayed = unit
                 self.counts[1] += 1
@@ -240,54 +250,66 @@ class Node:
                 self.tx_version = step
                 self.tx_frag = 0
                 self.tx_payload = payload(self.id) if payload is not None else None
-            bits = self.frag_bits[self.tx_frag]
+            frags = self.frag_bits
+            f = self.tx_frag
+            bits = frags[f]
             if bits > room:
                 return _FULL
-            pkt = Packet(
-                POLICY, self.id, self.tx_version, self.tx_frag, self.nfrag, bits, 1, self.tx_payload
-            )
-            self.tx_frag += 1
-            if self.tx_frag == self.nfrag:
-                self.last_sent_version = self.tx_version
-                self.tx_version = -1
-                self.tx_payload = None
-                self.pol_unit = None
-                return pkt, True
-            return pkt, False
-        j, v, f, snap, hops = self.relay_tx  # type: ignore[misc]
+            nfrag = self.nfrag
+            pkt = new_packet((POLICY, self.id, self.tx_version, f, nfrag, bits, 1, self.tx_payload))
+            f += 1
+            self.tx_frag = f
+            if f < nfrag:
+                return pkt, frags[f]
+            self.last_sent_version = self.tx_version
+            self.tx_version = -1
+            self.tx_payload = None
+            self.pol_unit = None
+            return pkt, 0
+        tx = self.relay_tx
+        j, v, f, snap, hops = tx  # type: ignore[misc]
         frags = self.frag_bits_of[j]
         bits = frags[f]
         if bits > room:
             return _FULL
-        pkt = Packet(POLICY, j, v, f, len(frags), bits, hops, snap)
-        if f + 1 == len(frags):
-            self.relay_tx = None
-            self.pol_unit = None
-            return pkt, True
-        self.relay_tx[2] = f + 1  # type: ignore[index]
-        return pkt, False
+        nfrag = len(frags)
+        pkt = new_packet((POLICY, j, v, f, nfrag, bits, hops, snap))
+        f += 1
+        if f < nfrag:
+            tx[2] = f  # type: ignore[index]
+            return pkt, frags[f]
+        self.relay_tx = None
+        self.pol_unit = None
+        return pkt, 0
 
-    def _pick(self, stamps: dict[int, list[int]], last: int) -> int:
+    def _pick(self, table: dict[int, list[Any]], first: int, newest: int, prev: int) -> int:
         """Which origin's relayed item goes next, by ``routing.relay_order``.
 
-        ``stamps[j] = [first arrival, last arrival, newest version or step]`` of what waits
-        for origin j. ``freshest`` takes the most recent arrival (a newer version of an
-        origin replaces the older one and counts as a new arrival, so no origin starves),
-        ``fifo`` the earliest, ``newest_version`` the highest version/step (near origins
-        win; far ones can starve), ``round_robin`` the origins in turn after ``last``.
+        ``table`` is ``relay_pol`` or ``relay_stamps``, in order of last arrival;
+        ``table[j][first]`` and ``table[j][newest]`` are the first arrival and the newest
+        version or step of what waits for origin j. ``freshest`` takes the most recent
+        arrival (a newer version of an origin replaces the older one and counts as a new
+        arrival, so no origin starves), ``fifo`` the earliest, ``newest_version`` the
+        highest version/step (near origins win; far ones can starve), ``round_robin`` the
+        origins in turn after ``prev``.
+
+        Arrival stamps are unique (one counter per node), and so are (newest, -j), so the
+        extremes below have no ties; they scan in C (``zip``/``map``), which matters on
+        large graphs where dozens of origins wait.
         """
         order = self.relay_order
         if order == "freshest":
-            return max(stamps, key=lambda j: stamps[j][1])
+            return next(reversed(table))
+        entries = table.values()
         if order == "fifo":
-            return min(stamps, key=lambda j: stamps[j][0])
+            return min(zip(map(itemgetter(first), entries), table, strict=True))[1]
         if order == "newest_version":
-            return max(stamps, key=lambda j: (stamps[j][2], -j))
+            return -max(zip(map(itemgetter(newest), entries), map(neg, table), strict=True))[1]
         n = self.n
-        return min(stamps, key=lambda j: (j - last - 1) % n)
+        return min(table, key=lambda j: (j - prev - 1) % n)
 
     def _data_packet(self, step: int, room: float, limit: int) -> Packet | str | None:
-        own_ok = bool(self.own_queue)
+        own_ok = bool(self.own_queue._a)
         origin = self._pick_relay_data(step) if self.flooding and self.relay_data else None
         if origin is None and not own_ok:
             return None
@@ -296,7 +318,7 @@ class Node:
         ):
             pending = self.relay_data[origin]
             hops = self.relay_hops.get(origin, 1) + 1
-            newest = self.relay_order != "fifo"  # within an origin: newest steps first
+            newest = self.relay_newest_first
             relay = True
         else:
             origin, pending, hops, newest, relay = (
@@ -307,8 +329,11 @@ class Node:
                 False,
             )
         tb = self.tuple_bits[origin]
-        fit = int((room - self.header) // tb) if room != float("inf") else limit
-        k = min(limit, fit)
+        k = limit
+        if room != _INF:
+            fit = int((room - self.header) // tb)
+            if fit < k:
+                k = fit
         if k <= 0:
             return _FULL
         run = pending.take_newest(k) if newest else pending.take_oldest(k)
@@ -317,30 +342,43 @@ class Node:
         if relay:
             self.counts[3] += b - a
             self.last_relayed_data = origin
-            if not pending:
+            if not pending._a:
                 del self.relay_data[origin]
                 del self.relay_stamps[origin]
             else:
-                self.relay_stamps[origin][2] = pending._b[-1] - 1
+                top = self.relay_stamps[origin][2] = pending._b[-1] - 1
+                if top < self.relay_floor:
+                    self.relay_floor = top
         else:
             self.counts[2] += b - a
-        return Packet(DATA, origin, a, 0, b - a, self.header + (b - a) * tb, hops)
+        return new_packet((DATA, origin, a, 0, b - a, self.header + (b - a) * tb, hops, None))
 
     def _pick_relay_data(self, step: int) -> int | None:
-        """The origin whose relayed tuples go next (stale ones are dropped on the way)."""
+        """The origin whose relayed tuples go next (stale ones are dropped on the way).
+
+        ``relay_stamps[j][2]`` is always the newest step waiting for j, and
+        ``relay_floor`` at most the least of those: only when that bound is stale are
+        the origins scanned, the bound then made exact again.
+        """
         rd = self.relay_data
+        stamps = self.relay_stamps
         lo = step - self.relay_max_age
-        for j in [j for j, pending in rd.items() if pending._b[-1] <= lo]:
-            del rd[j]
-            del self.relay_stamps[j]
+        if self.relay_floor < lo:
+            floor = min(map(itemgetter(2), stamps.values()), default=lo)
+            if floor < lo:
+                for j in [j for j, stamp in stamps.items() if stamp[2] < lo]:
+                    del rd[j]
+                    del stamps[j]
+                floor = lo
+            self.relay_floor = floor
         while rd:
-            best = self._pick(self.relay_stamps, self.last_relayed_data)
+            best = self._pick(stamps, 0, 2, self.last_relayed_data)
             pending = rd[best]
             pending.discard_below(lo)
-            if pending:
+            if pending._a:
                 return best
             del rd[best]
-            del self.relay_stamps[best]
+            del stamps[best]
         return None
 
     # ------------------------------------------------------------------ receiving
@@ -352,71 +390,88 @@ class Node:
         on_policy: PolicyHook | None,
         on_tuples: TupleHook | None,
     ) -> bool:
-        """Take in one packet; True when it brought something new."""
-        j = pkt.origin
+        """Take in one packet; True when it brought something new.
+
+        Under flooding many receptions are repeats, so the checks that reject one come
+        first and change nothing.
+        """
+        kind, j, seq, frag, count, _bits, hops, payload = pkt
         if j == self.id:
             return False
-        relay = self.flooding and sender in self.relay_from
-        if pkt.kind == POLICY:
-            v = pkt.seq
-            if v <= self.pol_have[j]:
+        if kind == POLICY:
+            if seq <= self.pol_have[j]:
                 return False
             part = self.pol_partial.get(j)
-            if part is None or v > part[0]:
-                part = [v, 0]
+            if part is None or seq > part[0]:
+                part = [seq, 0]
                 self.pol_partial[j] = part
-            elif v < part[0]:
+            elif seq < part[0]:
                 return False
-            bit = 1 << pkt.frag
-            if part[1] & bit:
+            bit = 1 << frag
+            mask = part[1]
+            if mask & bit:
                 return False
-            part[1] |= bit
-            if part[1] == (1 << pkt.count) - 1:
+            mask |= bit
+            part[1] = mask
+            if mask == (1 << count) - 1:
                 del self.pol_partial[j]
-                self.pol_have[j] = v
-                if relay:  # store-and-forward the complete version, freshest replaces older
+                self.pol_have[j] = seq
+                if sender in self.relay_from:
+                    # store-and-forward the complete version, freshest replaces older
                     self.arrivals += 1
-                    self.relay_pol[j] = [v, pkt.payload, self.arrivals, pkt.hops]
-                self._aoi.append((step, self.id, j, POLICY_AGE, v))
+                    relay_pol = self.relay_pol
+                    relay_pol.pop(j, None)  # to the end: kept in order of arrival
+                    relay_pol[j] = [seq, payload, self.arrivals, hops]
+                self._aoi.append((step, self.id, j, POLICY_AGE, seq))
                 if on_policy is not None:
-                    on_policy(self.id, j, v, pkt.payload, step)
+                    on_policy(self.id, j, seq, payload, step)
             return True
         lo = step - self.horizon
-        a, b = pkt.seq, pkt.seq + pkt.count
+        b = seq + count
         if b <= lo:
             return False
-        have = self.data_have[j]
-        new = have.add(max(a, lo), b)
+        data_have = self.data_have
+        have = data_have[j]
+        ends = have._b
+        if ends and b <= ends[-1] and seq >= have._a[-1]:
+            return False  # inside the top run: nothing new
+        new = have.add(seq if seq > lo else lo, b)
         if not new:
             return False
         if len(have._a) > 64:
             have.discard_below(lo)
-        if relay:
-            self.arrivals += 1
+        if sender in self.relay_from:
+            arrival = self.arrivals = self.arrivals + 1
             pending = self.relay_data.get(j)
+            stamps = self.relay_stamps
             if pending is None:
                 pending = self.relay_data[j] = IntervalSet()
-                self.relay_stamps[j] = [self.arrivals, self.arrivals, -1]
-            pending.update(new)
-            stamp = self.relay_stamps[j]
-            stamp[1] = self.arrivals
-            stamp[2] = pending._b[-1] - 1
-            self.relay_hops[j] = pkt.hops
+                stamp = stamps[j] = [arrival, arrival, -1]
+            else:
+                stamp = stamps[j] = stamps.pop(j)  # to the end: kept in order of last arrival
+            for a2, b2 in new:
+                pending.add(a2, b2)
+            stamp[1] = arrival
+            top = stamp[2] = pending._b[-1] - 1  # only grows for an origin already waiting
+            if top < self.relay_floor:
+                self.relay_floor = top
+            self.relay_hops[j] = hops
         newest = new[-1][1] - 1
         if newest > self.data_max[j]:
             self.data_max[j] = newest
             self._aoi.append((step, self.id, j, DATA_AGE, newest))
         complete = new
         if self.n > 2:
-            for k in range(self.n):
-                if k == j or k == self.id:
+            for k in self.peers:
+                if k == j:
                     continue
-                other = self.data_have[k]
+                other = data_have[k]
+                if not other._b or other._b[-1] <= complete[0][0]:
+                    return True  # k has nothing from the first new step on
                 complete = [r for a2, b2 in complete for r in other.intersect_run(a2, b2)]
                 if not complete:
-                    break
-        if complete:
-            self._complete(complete, step, on_tuples)
+                    return True
+        self._complete(complete, step, on_tuples)
         return True
 
     def _complete(self, runs: list[Run], step: int, on_tuples: TupleHook | None) -> None:
@@ -426,10 +481,8 @@ class Node:
         if top > self.global_max:
             self.global_max = top
             self._aoi.append((step, self.id, -1, GLOBAL_AGE, top))
-        before = self.replay.oldest()
-        self.replay.push(runs)
-        after = self.replay.oldest()
-        if after != before and after is not None:
-            self._aoi.append((step, self.id, -1, REPLAY_AGE, after))
+        oldest = self.replay.push(runs)
+        if oldest is not None:
+            self._aoi.append((step, self.id, -1, REPLAY_AGE, oldest))
         if on_tuples is not None:
             on_tuples(self.id, runs, step)

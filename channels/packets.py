@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from functools import partial
 from typing import Any, NamedTuple
 
 POLICY = 0
@@ -28,3 +30,9 @@ class Packet(NamedTuple):
     bits: int
     hops: int
     payload: Any = None
+
+
+#: ``new_packet((kind, origin, seq, frag, count, bits, hops, payload))``: the same Packet as
+#: ``Packet(...)`` without the Python-level ``__new__`` of a NamedTuple (one C call on the
+#: per-packet hot path). All eight fields must be given.
+new_packet: Callable[[tuple[Any, ...]], Packet] = partial(tuple.__new__, Packet)

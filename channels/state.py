@@ -77,9 +77,10 @@ def load_node_state(node: Node, st: dict[str, Any], arrays: dict[str, np.ndarray
         setattr(node, k, list(v) if isinstance(v, list) else v)
     node.tx_payload = arrays[st["tx_payload"]] if st["tx_payload"] is not None else None
     node.own_queue = IntervalSet.from_state(st["own_queue"])
+    # the node keeps these two in order of (last) arrival
     node.relay_pol = {
         j: [v, arrays[ref] if ref is not None else None, arr, hops]
-        for j, v, ref, arr, hops in st["relay_pol"]
+        for j, v, ref, arr, hops in sorted(st["relay_pol"], key=lambda e: e[3])
     }
     tx = st["relay_tx"]
     node.relay_tx = (
@@ -90,7 +91,10 @@ def load_node_state(node: Node, st: dict[str, Any], arrays: dict[str, np.ndarray
     node.last_relayed = st["last_relayed"]
     node.last_relayed_data = st["last_relayed_data"]
     node.relay_data = {j: IntervalSet.from_state(s) for j, s in st["relay_data"]}
-    node.relay_stamps = {int(r[0]): [int(x) for x in r[1:]] for r in st["relay_stamps"]}
+    node.relay_stamps = {
+        int(r[0]): [int(x) for x in r[1:]] for r in sorted(st["relay_stamps"], key=lambda r: r[2])
+    }
+    node.relay_floor = -1  # steps are >= 0: a bound for any stamps
     node.relay_hops = {int(j): int(h) for j, h in st["relay_hops"]}
     node.pol_partial = {j: [v, m] for j, v, m in st["pol_partial"]}
     node.data_have = [IntervalSet.from_state(s) for s in st["data_have"]]
@@ -138,7 +142,7 @@ def load_network_state(net: Network, st: dict[str, Any], arrays: dict[str, np.nd
     net.sent_bits = st["sent_bits"]
     net.aoi.rows[:] = [tuple(r) for r in arrays["aoi_rows"].tolist()]  # nodes hold this list
     rows = [tuple(r) for r in arrays["delivery_rows"].tolist()]
-    net.deliveries.rows = [(*r[:-1], bool(r[-1])) for r in rows]
+    net.deliveries.rows[:] = [(*r[:-1], bool(r[-1])) for r in rows]  # the network holds it
     net._attempts = {
         id(p): (set(missing), tries)
         for node, misses in zip(net.nodes, st["retx_missing"], strict=True)
