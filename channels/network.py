@@ -1,4 +1,4 @@
-"""The network as SimPy processes: access opportunities, slot resolution, deliveries.
+"""The network on a SimPy kernel: access opportunities, slot resolution, deliveries.
 
 Time: SimPy time is ``4 * slot + phase`` with the phases of one slot in this order
 
