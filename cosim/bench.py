@@ -6,6 +6,9 @@ import math
 import time
 from typing import Any
 
+import numpy as np
+import simpy
+
 from cosim.netrun import build_traffic_network
 from cosim.scenario import scenario_from_dict
 
@@ -44,6 +47,28 @@ CASES = {
 }
 
 
+def per_slot_events_rate(n_agents: int, p: float, slots: int, seed: int = 0) -> float:
+    """Agent-slots/s of the textbook SimPy design, measured here as a same-run baseline:
+    one process per agent that wakes every slot and draws its Bernoulli access, and does
+    nothing else. Any engine that spends an event per agent per slot costs at least this."""
+    env = simpy.Environment()
+    rng = np.random.default_rng(seed)
+    accesses = [0]
+
+    def agent():  # type: ignore[no-untyped-def]
+        draw = rng.random
+        while True:
+            yield env.timeout(1)
+            if draw() < p:
+                accesses[0] += 1
+
+    for _ in range(n_agents):
+        env.process(agent())
+    t0 = time.perf_counter()
+    env.run(until=slots)
+    return n_agents * slots / (time.perf_counter() - t0)
+
+
 def time_case(data: dict[str, Any], repeats: int = 3) -> dict[str, Any]:
     sc = scenario_from_dict(data)
     best = math.inf
@@ -72,6 +97,11 @@ def bench_network(quick: bool = False) -> list[dict[str, Any]]:
         line = time_case(make(n), repeats=1 if quick else 3)
         line["target_agent_slots_per_s"] = target
         line["ratio_to_target"] = round(line["agent_slots_per_s"] / target, 3)
+        data = make(n)["network"]
+        base_slots = max(1000, min(n, 400_000 // line["agents"]) // (10 if quick else 1))
+        base = per_slot_events_rate(line["agents"], data["channel"]["p"], base_slots)
+        line["per_slot_events_agent_slots_per_s"] = round(base)
+        line["ratio_to_per_slot_events"] = round(line["agent_slots_per_s"] / base, 2)
         lines.append(line)
     return lines
 
