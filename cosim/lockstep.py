@@ -149,11 +149,18 @@ class Lockstep:
         self.train_time = 0.0
         self.checkpoint_path: Path | None = None
         self.resumed_from = start_step
+        self._arrived: list[tuple[int, int, Any]] = []  # policy versions not yet handed over
 
     # ------------------------------------------------------------------ network hooks
     def _on_policy(self, receiver: int, origin: int, version: int, payload: Any, step: int) -> None:
-        self.learners.set_peer_policy(receiver, origin, payload)
+        # copies are read only by the training step: collect a step's arrivals, write once
+        self._arrived.append((receiver, origin, payload))
         self.copies[receiver, origin] = version
+
+    def _apply_arrivals(self) -> None:
+        if self._arrived:
+            self.learners.set_peer_policies(self._arrived)
+            self._arrived = []
 
     def _on_tuples(self, receiver: int, runs: list[Run], step: int) -> None:
         self.learners.store(receiver, *self._batch(receiver, runs))
@@ -186,6 +193,7 @@ class Lockstep:
             done = bool(res.done) or t_step >= horizon
             yield env.timeout(PHASES * ((n + 1) * k - 1) + TRAIN - env.now)
             self.net.flush((n + 1) * k)
+            self._apply_arrivals()
             t0 = time.perf_counter()
             stats.add_metrics(self.learners.train_step())
             self.train_time += time.perf_counter() - t0
@@ -247,6 +255,7 @@ class Lockstep:
             self.env.process(self._step_loop(bar))
             self.env.run(until=PHASES * self.sc.slots)
         self.net.flush(self.sc.slots)
+        self._apply_arrivals()
         wall = time.perf_counter() - t0
         return RunResult(self.net, self.sc.steps, wall, {})
 

@@ -84,6 +84,9 @@ class ActorCriticLearners(Learners):
         self.real_index = [
             self.actor_layout.real_index(o, a).to(dev) for o, a in zip(obs, act, strict=True)
         ]
+        # agents whose policy fills the padded row exactly (all of them when sizes agree)
+        whole = torch.arange(self.actor_layout.n_params)
+        self._unpadded = [torch.equal(ix.cpu(), whole) for ix in self.real_index]
         # acting: every agent's own current tower on its own local state, one pass
         self._act_pass = MlpPass(self.actor_layout, self.own, 1, cfg.actor.activation, "tanh")
         self._act_x = np.zeros((d, 1, self.max_obs + 1), dtype=np.float32)
@@ -304,6 +307,46 @@ class ActorCriticLearners(Learners):
         if not torch.isfinite(vec).all():
             raise ValueError("params: contains non-finite values")
         self.actors[0, receiver, origin, self.real_index[origin]] = vec.to(self.device)
+
+    def set_peer_policies(self, updates: Sequence[tuple[int, int, np.ndarray]]) -> None:
+        """All copies that arrived in one step, written with one indexed copy per origin.
+
+        With many agents a step can deliver D*(D-1) versions (the ideal channel does), and
+        one :meth:`set_peer_policy` call each would cost more than the training step. For a
+        (receiver, origin) pair listed twice the later entry wins, as with single calls.
+        """
+        latest: dict[tuple[int, int], np.ndarray] = {}
+        for receiver, origin, params in updates:
+            receiver = self._check_agent("receiver", receiver)
+            origin = self._check_agent("origin", origin)
+            if receiver == origin:
+                raise ValueError("origin: an agent's own policy is trained, not set from a peer")
+            latest[(receiver, origin)] = params
+        by_origin: dict[int, list[int]] = {}
+        for receiver, origin in latest:
+            by_origin.setdefault(origin, []).append(receiver)
+        for origin, receivers in by_origin.items():
+            n = self.n_policy_params(origin)
+            rows = []
+            for r in receivers:
+                vec = np.asarray(latest[(r, origin)], dtype=np.float32).reshape(-1)
+                if vec.shape[0] != n:
+                    raise ValueError(
+                        f"params: expected {n} numbers for agent {origin}, got {vec.shape[0]}"
+                    )
+                rows.append(vec)
+            block = np.stack(rows)
+            if not np.isfinite(block).all():
+                raise ValueError("params: contains non-finite values")
+            if self._host and self._unpadded[origin]:  # whole rows: one copy per receiver
+                self.actors.numpy()[0, receivers, origin, :] = block
+            elif self._host:  # numpy's fancy assignment beats torch's index_put on the CPU
+                cols = self.real_index[origin].numpy()[None, :]
+                self.actors.numpy()[0, np.asarray(receivers)[:, None], origin, cols] = block
+            else:
+                recv = torch.tensor(receivers, device=self.device).unsqueeze(1)
+                cols_t = self.real_index[origin].unsqueeze(0)
+                self.actors[0, recv, origin, cols_t] = torch.from_numpy(block).to(self.device)
 
     # ----------------------------------------------------------------- acting
     def act(self, local_states: Sequence[np.ndarray], explore: bool) -> list[np.ndarray]:

@@ -148,6 +148,12 @@ class Learners(abc.ABC):
     def set_peer_policy(self, receiver: int, origin: int, params: np.ndarray) -> None:
         """Replace ``receiver``'s local copy of ``origin``'s policy (a newer version arrived)."""
 
+    def set_peer_policies(self, updates: Sequence[tuple[int, int, np.ndarray]]) -> None:
+        """Several :meth:`set_peer_policy` calls at once, applied in order (learners with
+        stacked parameters override this with one batched write)."""
+        for receiver, origin, params in updates:
+            self.set_peer_policy(receiver, origin, params)
+
     @abc.abstractmethod
     def peer_policy(self, receiver: int, origin: int) -> np.ndarray:
         """``receiver``'s current local copy of ``origin``'s policy (flat float32)."""

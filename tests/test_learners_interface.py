@@ -91,6 +91,43 @@ def test_policy_copies_start_random_and_round_trip() -> None:
         ln.set_peer_policy(2, 0, ln.policy_params(0))
 
 
+@pytest.mark.parametrize("kind", ["3dpg", "maddpg", "random"])
+@pytest.mark.parametrize("obs, act", [([2, 4, 3], [1, 3, 2]), ([3, 3, 3], [2, 2, 2])])
+def test_batched_copies_equal_single_calls_in_order(
+    kind: str, obs: list[int], act: list[int]
+) -> None:
+    one = build_learners(tiny(kind), obs, act, seed=4)
+    many = build_learners(tiny(kind), obs, act, seed=4)
+    rng = np.random.default_rng(0)
+    updates = [
+        (r, o, rng.normal(size=one.n_policy_params(o)).astype(np.float32))
+        for r, o in [(0, 1), (2, 1), (1, 0), (0, 2), (0, 1)]  # (0, 1) twice: the later wins
+    ]
+    for r, o, p in updates:
+        one.set_peer_policy(r, o, p)
+    many.set_peer_policies(updates)
+    for r in range(3):
+        for o in range(3):
+            if r != o:
+                assert np.array_equal(one.peer_policy(r, o), many.peer_policy(r, o))
+    if kind != "random":
+        assert np.array_equal(many.peer_policy(0, 1), updates[-1][2])
+        assert torch.equal(one.actors, many.actors)
+
+
+def test_batched_copies_reject_bad_input() -> None:
+    ln = build_learners(tiny("3dpg"), [2, 4], [1, 3], seed=2)
+    good = ln.policy_params(0)
+    with pytest.raises(ValueError, match=r"^params: expected"):
+        ln.set_peer_policies([(1, 0, good), (1, 0, np.zeros(3))])
+    with pytest.raises(ValueError, match=r"^params: contains non-finite"):
+        ln.set_peer_policies([(1, 0, np.full_like(good, np.nan))])
+    with pytest.raises(ValueError, match=r"^origin: "):
+        ln.set_peer_policies([(1, 1, ln.policy_params(1))])
+    with pytest.raises(ValueError, match=r"^receiver: "):
+        ln.set_peer_policies([(5, 0, good)])
+
+
 def test_policy_params_is_a_copy_of_the_current_actor() -> None:
     obs, act = [3, 3], [2, 2]
     ln = build_learners(tiny("3dpg"), obs, act, seed=3)
