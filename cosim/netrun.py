@@ -88,6 +88,10 @@ def load_traffic_checkpoint(sc: Scenario, path: Path) -> tuple[Network, int, flo
     from channels.state import load_network_state
 
     if not path.is_file():
+        if (path.parent / "summary.json").is_file():
+            raise ConfigError(
+                "--resume", f"{path.parent} holds a finished run; run without --resume to redo it"
+            )
         raise ConfigError(
             "--resume", f"no checkpoint in {path.parent} (set traffic.checkpoint_every)"
         )

@@ -122,3 +122,10 @@ def test_resume_with_another_scenario_is_refused(
     other = scenario(NETWORKS["grid-flooding"], steps=400)
     with pytest.raises(ConfigError, match="scenario differs"):
         run_to_dir(other, tmp_path / "cut", resume=True, progress=False)
+
+
+def test_resume_of_a_finished_run_says_so(tmp_path: Path) -> None:
+    sc = scenario(NETWORKS["grid-flooding"], steps=50)
+    run_to_dir(sc, tmp_path / "done", progress=False)
+    with pytest.raises(ConfigError, match="holds a finished run"):
+        run_to_dir(sc, tmp_path / "done", resume=True, progress=False)
