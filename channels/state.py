@@ -102,8 +102,15 @@ def load_node_state(node: Node, st: dict[str, Any], arrays: dict[str, np.ndarray
     node.retx = [[_unpkt(p, arrays), tries] for p, tries in st["retx"]]
 
 
-def network_state(net: Network) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
-    """Everything needed to continue ``net`` bit-identically, between two steps."""
+def network_state(
+    net: Network, log_from: tuple[int, int] = (0, 0)
+) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """Everything needed to continue ``net`` bit-identically, between two steps.
+
+    The AoI and delivery logs only grow, so a caller that saved their first rows before
+    can pass ``log_from`` (AoI rows, delivery rows already saved) and get only the rows
+    after those; ``st["log_rows"]`` holds the full lengths.
+    """
     if net.pending:
         raise RuntimeError("network_state: transmissions still unresolved; flush first")
     pay = _Payloads()
@@ -119,12 +126,14 @@ def network_state(net: Network) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
         ],
         "sent_packets": net.sent_packets,
         "sent_bits": net.sent_bits,
+        "log_rows": [len(net.aoi.rows), len(net.deliveries.rows)],
     }
     arrays = dict(pay.arrays)
-    arrays["aoi_rows"] = np.asarray(net.aoi.rows, dtype=np.int64).reshape(-1, 5)
-    arrays["delivery_rows"] = np.asarray(net.deliveries.rows, dtype=np.int64).reshape(
-        -1, len(net.deliveries.COLUMNS)
-    )
+    aoi_from, delivery_from = log_from
+    arrays["aoi_rows"] = np.asarray(net.aoi.rows[aoi_from:], dtype=np.int64).reshape(-1, 5)
+    arrays["delivery_rows"] = np.asarray(
+        net.deliveries.rows[delivery_from:], dtype=np.int64
+    ).reshape(-1, len(net.deliveries.COLUMNS))
     return st, arrays
 
 

@@ -70,21 +70,54 @@ class RunResult:
 NET_CHECKPOINT = "checkpoint.npz"
 
 
-def save_traffic_checkpoint(
-    net: Network, sc: Scenario, path: Path, steps: int, wall: float
-) -> None:
-    """The network after ``steps`` steps, atomically, as one ``.npz`` (no pickles)."""
-    from channels.state import network_state
+@dataclass
+class LogParts:
+    """The append-only part files that hold a checkpointed run's logs.
 
-    state, arrays = network_state(net)
-    meta = {"config": dump_scenario(sc), "steps_done": steps, "wall_s": wall, "network": state}
+    The AoI and delivery logs only grow, so each checkpoint writes just the rows added
+    since the previous one into a new part file, and the checkpoint proper (the network
+    state, rewritten each time) lists the parts. A long run's checkpoints then cost what
+    was added, not the whole log again.
+    """
+
+    files: list[str]
+    saved: tuple[int, int] = (0, 0)  # AoI rows, delivery rows already in the parts
+
+
+def _write_npz(path: Path, **arrays: np.ndarray) -> None:
     buf = io.BytesIO()
-    np.savez(buf, __meta__=np.array(json.dumps(meta)), **arrays)
+    np.savez(buf, **arrays)
     atomic_write_bytes(path, buf.getvalue())
 
 
-def load_traffic_checkpoint(sc: Scenario, path: Path) -> tuple[Network, int, float]:
-    """Rebuild the network saved in ``path``: (network, steps done, wall seconds so far)."""
+def save_traffic_checkpoint(
+    net: Network, sc: Scenario, path: Path, steps: int, wall: float, parts: LogParts
+) -> None:
+    """The network after ``steps`` steps, atomically: a new log part, then the state."""
+    from channels.state import network_state
+
+    state, arrays = network_state(net, parts.saved)
+    name = f"{path.stem}.log-{len(parts.files):05d}.npz"
+    _write_npz(
+        path.with_name(name),
+        aoi_rows=arrays.pop("aoi_rows"),
+        delivery_rows=arrays.pop("delivery_rows"),
+    )
+    parts.files.append(name)
+    parts.saved = (state["log_rows"][0], state["log_rows"][1])
+    meta = {
+        "config": dump_scenario(sc),
+        "steps_done": steps,
+        "wall_s": wall,
+        "log_parts": parts.files,
+        "network": state,
+    }
+    _write_npz(path, __meta__=np.array(json.dumps(meta)), **arrays)
+
+
+def load_traffic_checkpoint(sc: Scenario, path: Path) -> tuple[Network, int, float, LogParts]:
+    """Rebuild the network saved in ``path``: (network, steps done, wall seconds so far,
+    the log parts to continue)."""
     from channels.state import load_network_state
 
     if not path.is_file():
@@ -100,10 +133,33 @@ def load_traffic_checkpoint(sc: Scenario, path: Path) -> tuple[Network, int, flo
     meta = json.loads(str(arrays.pop("__meta__")))
     if meta["config"] != dump_scenario(sc):
         raise ConfigError("--resume", f"the scenario differs from the one checkpointed in {path}")
+    logs: dict[str, list[np.ndarray]] = {"aoi_rows": [], "delivery_rows": []}
+    for name in meta["log_parts"]:
+        part = path.with_name(name)
+        if not part.is_file():
+            raise ConfigError("--resume", f"checkpoint part {part} is missing")
+        with np.load(part, allow_pickle=False) as z:
+            for key, chunks in logs.items():
+                chunks.append(z[key])
+    arrays["aoi_rows"] = np.concatenate(logs["aoi_rows"]).reshape(-1, 5)
+    arrays["delivery_rows"] = np.concatenate(logs["delivery_rows"]).reshape(
+        -1, len(DeliveryLog.COLUMNS)
+    )
+    state = meta["network"]
+    saved = (len(arrays["aoi_rows"]), len(arrays["delivery_rows"]))
+    if list(saved) != state["log_rows"]:
+        raise ConfigError("--resume", f"checkpoint parts in {path.parent} do not add up")
     steps = int(meta["steps_done"])
     net = build_traffic_network(sc, start_slot=steps * sc.network.slots_per_step)
-    load_network_state(net, meta["network"], arrays)
-    return net, steps, float(meta["wall_s"])
+    load_network_state(net, state, arrays)
+    return net, steps, float(meta["wall_s"]), LogParts(list(meta["log_parts"]), saved)
+
+
+def remove_traffic_checkpoint(path: Path) -> None:
+    """Delete a checkpoint and its log parts (a finished run's logs replace them)."""
+    for part in path.parent.glob(f"{path.stem}.log-*.npz"):
+        part.unlink(missing_ok=True)
+    path.unlink(missing_ok=True)
 
 
 def _stops(steps: int, done: int, every: int) -> list[int]:
@@ -126,9 +182,9 @@ def run_traffic(
     every = (sc.traffic or TrafficConfig()).checkpoint_every if checkpoint else 0
     if resume:
         assert checkpoint is not None
-        net, done, wall_before = load_traffic_checkpoint(sc, checkpoint)
+        net, done, wall_before, parts = load_traffic_checkpoint(sc, checkpoint)
     else:
-        net, done, wall_before = build_traffic_network(sc), 0, 0.0
+        net, done, wall_before, parts = build_traffic_network(sc), 0, 0.0, LogParts([])
     k = sc.network.slots_per_step
     t0 = time.perf_counter()
     with Progress(sc.steps, f"{sc.name}", enabled=progress) as bar:
@@ -136,9 +192,9 @@ def run_traffic(
         for step in _stops(sc.steps, done, every):
             net.run_slots(step * k)
             bar.update(step)
-            if every and step % every == 0 and step < sc.steps:
+            if checkpoint and every and step % every == 0 and step < sc.steps:
                 wall = wall_before + time.perf_counter() - t0
-                save_traffic_checkpoint(net, sc, checkpoint, step, wall)  # type: ignore[arg-type]
+                save_traffic_checkpoint(net, sc, checkpoint, step, wall, parts)
     wall = wall_before + time.perf_counter() - t0
     extra = {"resumed_from_step": done} if resume else {}
     return RunResult(net, sc.steps, wall, extra)
@@ -208,5 +264,5 @@ def write_network_outputs(sc: Scenario, res: RunResult, out: Path) -> dict[str, 
     write_parquet(out / "aoi.parquet", aoi_frame(res.network.aoi))
     summary = network_summary(sc, res)
     write_json(out / "summary.json", summary)
-    (out / NET_CHECKPOINT).unlink(missing_ok=True)
+    remove_traffic_checkpoint(out / NET_CHECKPOINT)
     return summary

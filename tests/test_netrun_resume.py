@@ -86,6 +86,9 @@ def test_resume_after_crash_equals_uninterrupted(
             run_to_dir(sc, cut, progress=False)
     assert (cut / NET_CHECKPOINT).is_file()
     assert not (cut / "summary.json").exists()
+    # checkpoints at steps 40, 80 and 120, each adding one part with the new log rows
+    parts = sorted(p.name for p in cut.glob("checkpoint.log-*.npz"))
+    assert parts == [f"checkpoint.log-{k:05d}.npz" for k in range(3)]
 
     resumed = run_to_dir(sc, cut, resume=True, progress=False)
     assert resumed["resumed_from_step"] == 120
@@ -96,6 +99,7 @@ def test_resume_after_crash_equals_uninterrupted(
     strip = lambda s: {k: v for k, v in s.items() if k not in TIMING}  # noqa: E731
     assert strip(json.loads((cut / "summary.json").read_text())) == strip(full)
     assert not (cut / NET_CHECKPOINT).exists()  # the finished run's logs replace it
+    assert not list(cut.glob("checkpoint.log-*"))
 
 
 def test_checkpointing_does_not_change_results(tmp_path: Path) -> None:
@@ -129,3 +133,16 @@ def test_resume_of_a_finished_run_says_so(tmp_path: Path) -> None:
     run_to_dir(sc, tmp_path / "done", progress=False)
     with pytest.raises(ConfigError, match="holds a finished run"):
         run_to_dir(sc, tmp_path / "done", resume=True, progress=False)
+
+
+def test_a_missing_log_part_is_a_user_error(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    sc = scenario(NETWORKS["grid-flooding"])
+    with monkeypatch.context() as m:
+        crash_after(m, 130)
+        with pytest.raises(Crash):
+            run_to_dir(sc, tmp_path / "cut", progress=False)
+    (tmp_path / "cut" / "checkpoint.log-00001.npz").unlink()
+    with pytest.raises(ConfigError, match=r"part .* is missing"):
+        run_to_dir(sc, tmp_path / "cut", resume=True, progress=False)
