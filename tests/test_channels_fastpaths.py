@@ -19,16 +19,15 @@ from typing import Any
 
 import numpy as np
 import pytest
-import simpy
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import channels.network
 from channels.aoi import ReplayWindow
 from channels.intervals import IntervalSet
-from channels.network import PHASES, Network
+from channels.network import Network
 from channels.state import load_network_state, network_state
-from cosim.netrun import seeds, traffic_sizes
+from cosim.netrun import build_traffic_network
 from cosim.scenario import Scenario, scenario_from_dict
 
 
@@ -40,25 +39,13 @@ def scenario(network: dict[str, Any], steps: int = 400, **traffic: Any) -> Scena
             "steps": steps,
             "network": network,
             "traffic": {"policy_params": 986, "state_dim": 6, "action_dim": 2, **traffic},
+            "aoi": {"replay_window": 60},
         }
     )
 
 
 def build(sc: Scenario, start_slot: int = 0) -> Network:
-    traffic = sc.traffic
-    assert traffic is not None
-    sources = None
-    if traffic.sources is not None:
-        sources = [i in set(traffic.sources) for i in range(sc.n_agents)]
-    return Network(
-        sc.network,
-        traffic_sizes(sc, traffic),
-        rng=np.random.default_rng(seeds(sc.seed)["network"]),
-        env=simpy.Environment(initial_time=PHASES * start_slot),
-        sources=sources,
-        replay_capacity=60,
-        end_slot=sc.slots,
-    )
+    return build_traffic_network(sc, start_slot)
 
 
 def plain_channels(monkeypatch: pytest.MonkeyPatch) -> None:

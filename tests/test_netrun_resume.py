@@ -72,18 +72,21 @@ def crash_after(monkeypatch: pytest.MonkeyPatch, slot: int) -> None:
     monkeypatch.setattr(Network, "run_slots", run_slots)
 
 
+def crashed_run(sc: Scenario, out: Path, slot: int) -> None:
+    """Run ``sc`` into ``out`` and let it die past ``slot``, leaving its checkpoints."""
+    with pytest.MonkeyPatch.context() as m:
+        crash_after(m, slot)
+        with pytest.raises(Crash):
+            run_to_dir(sc, out, progress=False)
+
+
 @pytest.mark.parametrize("name", sorted(NETWORKS))
-def test_resume_after_crash_equals_uninterrupted(
-    name: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
+def test_resume_after_crash_equals_uninterrupted(name: str, tmp_path: Path) -> None:
     sc = scenario(NETWORKS[name])
     full = run_to_dir(sc, tmp_path / "full", progress=False)
 
     cut = tmp_path / "cut"
-    with monkeypatch.context() as m:
-        crash_after(m, 130 * sc.network.slots_per_step)
-        with pytest.raises(Crash):
-            run_to_dir(sc, cut, progress=False)
+    crashed_run(sc, cut, 130 * sc.network.slots_per_step)
     assert (cut / NET_CHECKPOINT).is_file()
     assert not (cut / "summary.json").exists()
     # checkpoints at steps 40, 80 and 120, each adding one part with the new log rows
@@ -115,14 +118,9 @@ def test_resume_without_checkpoint_is_a_user_error(tmp_path: Path) -> None:
         run_to_dir(scenario(NETWORKS["grid-flooding"]), tmp_path / "none", resume=True)
 
 
-def test_resume_with_another_scenario_is_refused(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
+def test_resume_with_another_scenario_is_refused(tmp_path: Path) -> None:
     sc = scenario(NETWORKS["grid-flooding"])
-    with monkeypatch.context() as m:
-        crash_after(m, 100)
-        with pytest.raises(Crash):
-            run_to_dir(sc, tmp_path / "cut", progress=False)
+    crashed_run(sc, tmp_path / "cut", 100)
     other = scenario(NETWORKS["grid-flooding"], steps=400)
     with pytest.raises(ConfigError, match="scenario differs"):
         run_to_dir(other, tmp_path / "cut", resume=True, progress=False)
@@ -135,14 +133,9 @@ def test_resume_of_a_finished_run_says_so(tmp_path: Path) -> None:
         run_to_dir(sc, tmp_path / "done", resume=True, progress=False)
 
 
-def test_a_missing_log_part_is_a_user_error(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
+def test_a_missing_log_part_is_a_user_error(tmp_path: Path) -> None:
     sc = scenario(NETWORKS["grid-flooding"])
-    with monkeypatch.context() as m:
-        crash_after(m, 130)
-        with pytest.raises(Crash):
-            run_to_dir(sc, tmp_path / "cut", progress=False)
+    crashed_run(sc, tmp_path / "cut", 130)
     (tmp_path / "cut" / "checkpoint.log-00001.npz").unlink()
     with pytest.raises(ConfigError, match=r"part .* is missing"):
         run_to_dir(sc, tmp_path / "cut", resume=True, progress=False)
