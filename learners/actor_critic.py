@@ -296,24 +296,15 @@ class ActorCriticLearners(Learners):
         return flat.to("cpu", torch.float32).numpy().copy()
 
     def set_peer_policy(self, receiver: int, origin: int, params: np.ndarray) -> None:
-        receiver = self._check_agent("receiver", receiver)
-        origin = self._check_agent("origin", origin)
-        if receiver == origin:
-            raise ValueError("origin: an agent's own policy is trained, not set from a peer")
-        vec = torch.as_tensor(np.asarray(params, dtype=np.float32).reshape(-1))
-        n = self.n_policy_params(origin)
-        if vec.numel() != n:
-            raise ValueError(f"params: expected {n} numbers for agent {origin}, got {vec.numel()}")
-        if not torch.isfinite(vec).all():
-            raise ValueError("params: contains non-finite values")
-        self.actors[0, receiver, origin, self.real_index[origin]] = vec.to(self.device)
+        self.set_peer_policies([(receiver, origin, params)])
 
     def set_peer_policies(self, updates: Sequence[tuple[int, int, np.ndarray]]) -> None:
         """All copies that arrived in one step, written with one indexed copy per origin.
 
         With many agents a step can deliver D*(D-1) versions (the ideal channel does), and
-        one :meth:`set_peer_policy` call each would cost more than the training step. For a
-        (receiver, origin) pair listed twice the later entry wins, as with single calls.
+        a write each would cost more than the training step. For a (receiver, origin) pair
+        listed twice the later entry wins, as with single calls. Everything is checked
+        before anything is written, so a bad entry leaves every copy as it was.
         """
         latest: dict[tuple[int, int], np.ndarray] = {}
         for receiver, origin, params in updates:
@@ -321,23 +312,20 @@ class ActorCriticLearners(Learners):
             origin = self._check_agent("origin", origin)
             if receiver == origin:
                 raise ValueError("origin: an agent's own policy is trained, not set from a peer")
-            latest[(receiver, origin)] = params
+            vec = np.asarray(params, dtype=np.float32).reshape(-1)
+            n = self.n_policy_params(origin)
+            if vec.shape[0] != n:
+                raise ValueError(
+                    f"params: expected {n} numbers for agent {origin}, got {vec.shape[0]}"
+                )
+            if not np.isfinite(vec).all():
+                raise ValueError("params: contains non-finite values")
+            latest[(receiver, origin)] = vec
         by_origin: dict[int, list[int]] = {}
         for receiver, origin in latest:
             by_origin.setdefault(origin, []).append(receiver)
         for origin, receivers in by_origin.items():
-            n = self.n_policy_params(origin)
-            rows = []
-            for r in receivers:
-                vec = np.asarray(latest[(r, origin)], dtype=np.float32).reshape(-1)
-                if vec.shape[0] != n:
-                    raise ValueError(
-                        f"params: expected {n} numbers for agent {origin}, got {vec.shape[0]}"
-                    )
-                rows.append(vec)
-            block = np.stack(rows)
-            if not np.isfinite(block).all():
-                raise ValueError("params: contains non-finite values")
+            block = np.stack([latest[(r, origin)] for r in receivers])
             if self._host and self._unpadded[origin]:  # whole rows: one copy per receiver
                 self.actors.numpy()[0, receivers, origin, :] = block
             elif self._host:  # numpy's fancy assignment beats torch's index_put on the CPU

@@ -118,8 +118,10 @@ def test_batched_copies_equal_single_calls_in_order(
 def test_batched_copies_reject_bad_input() -> None:
     ln = build_learners(tiny("3dpg"), [2, 4], [1, 3], seed=2)
     good = ln.policy_params(0)
+    before = ln.peer_policy(1, 0)
     with pytest.raises(ValueError, match=r"^params: expected"):
         ln.set_peer_policies([(1, 0, good), (1, 0, np.zeros(3))])
+    assert np.array_equal(ln.peer_policy(1, 0), before)  # nothing half-written
     with pytest.raises(ValueError, match=r"^params: contains non-finite"):
         ln.set_peer_policies([(1, 0, np.full_like(good, np.nan))])
     with pytest.raises(ValueError, match=r"^origin: "):
