@@ -99,6 +99,11 @@ class Node:
         self.data_max = [-1] * n
         self.data_have: list[IntervalSet] = [IntervalSet() for _ in range(n)]
         self.peers = [k for k in range(n) if k != nid]  # whose tuples a global tuple needs
+        # how many peers' tuples of each step in the horizon have arrived, in a ring indexed
+        # by step mod its length (n > 2; with two agents each new tuple of the peer
+        # completes its step); slots of steps below ``count_floor`` are stale
+        self.peer_count = [0] * (horizon + 2) if n > 2 else []
+        self.count_floor = 0
         self.global_max = -1
         self.n_complete = 0
         self.replay = ReplayWindow(replay_capacity)
@@ -460,19 +465,80 @@ class Node:
         if newest > self.data_max[j]:
             self.data_max[j] = newest
             self._aoi.append((step, self.id, j, DATA_AGE, newest))
-        complete = new
         if self.n > 2:
-            for k in self.peers:
-                if k == j:
-                    continue
-                other = data_have[k]
-                if not other._b or other._b[-1] <= complete[0][0]:
-                    return True  # k has nothing from the first new step on
-                complete = [r for a2, b2 in complete for r in other.intersect_run(a2, b2)]
-                if not complete:
-                    return True
+            complete = self._count_arrivals(new, lo)
+            if not complete:
+                return True
+        else:
+            complete = new
         self._complete(complete, step, on_tuples)
         return True
+
+    def _count_arrivals(self, new: list[Run], lo: int) -> list[Run]:
+        """Count one more peer for each step of ``new``; return the steps now complete.
+
+        Each (peer, step) is counted once: ``new`` holds only steps not held before, and
+        steps below the horizon ``lo`` are neither added nor counted. So a step is complete
+        when its count reaches the number of peers: O(len(new)) per reception, instead of
+        intersecting the new runs with every other peer's tuples (O(D) per reception,
+        O(D^3) per step when D agents hear everyone).
+        """
+        cnt = self.peer_count
+        size = len(cnt)
+        if lo > self.count_floor:  # steps that fell below the horizon free their slots
+            self._zero_slots(self.count_floor, lo)
+            self.count_floor = lo
+        need = self.n - 1
+        done: list[Run] = []
+        for a, b in new:
+            i = a % size
+            while a < b:  # at most two pieces: the ring may wrap
+                j = min(size, i + b - a)
+                seg = [c + 1 for c in cnt[i:j]]
+                cnt[i:j] = seg
+                if need in seg:
+                    for k, c in enumerate(seg):
+                        if c == need:
+                            m = a + k
+                            if done and done[-1][1] == m:
+                                done[-1] = (done[-1][0], m + 1)
+                            else:
+                                done.append((m, m + 1))
+                a += j - i
+                i = 0
+        return done
+
+    def _zero_slots(self, first: int, stop: int) -> None:
+        cnt = self.peer_count
+        size = len(cnt)
+        if stop - first >= size:
+            cnt[:] = [0] * size
+            return
+        i, j = first % size, stop % size
+        if i < j:
+            cnt[i:j] = [0] * (j - i)
+        else:
+            cnt[i:] = [0] * (size - i)
+            cnt[:j] = [0] * j
+
+    def rebuild_peer_count(self) -> None:
+        """Recompute the arrival counts from the received tuples (after loading a state).
+
+        ``lo`` below is at most the horizon of the step the state was taken at: steps
+        between the two come back as stale counts, which are never counted again and are
+        zeroed when the horizon moves on.
+        """
+        if self.n <= 2:
+            return
+        cnt = self.peer_count
+        cnt[:] = [0] * len(cnt)
+        top = max((h._b[-1] for h in self.data_have if h._b), default=0)
+        lo = max(0, top - self.horizon - 1)
+        for k in self.peers:
+            for a, b in self.data_have[k].intersect_run(lo, top):
+                for m in range(a, b):
+                    cnt[m % len(cnt)] += 1
+        self.count_floor = lo
 
     def _complete(self, runs: list[Run], step: int, on_tuples: TupleHook | None) -> None:
         for a, b in runs:

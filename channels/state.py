@@ -98,6 +98,7 @@ def load_node_state(node: Node, st: dict[str, Any], arrays: dict[str, np.ndarray
     node.relay_hops = {int(j): int(h) for j, h in st["relay_hops"]}
     node.pol_partial = {j: [v, m] for j, v, m in st["pol_partial"]}
     node.data_have = [IntervalSet.from_state(s) for s in st["data_have"]]
+    node.rebuild_peer_count()
     node.replay = ReplayWindow.from_state(st["replay"])
     node.retx = [[_unpkt(p, arrays), tries] for p, tries in st["retx"]]
 
