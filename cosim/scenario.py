@@ -62,8 +62,8 @@ class TrainConfig:
     threads: int = field(
         default=1,
         metadata={
-            "doc": "torch intra-op threads (1: small per-step ops lose more to thread wake-ups "
-            "than they gain, and sweeps run one process per core)",
+            "doc": "torch intra-op threads; the results depend on it in the last bits, so the "
+            "default 1 gives a single run the same numbers as a sweep's (one process per core)",
             "ge": 1,
         },
     )
