@@ -27,6 +27,8 @@ from channels.encoding import ItemSizes
 from channels.intervals import IntervalSet, Run
 from channels.packets import DATA, POLICY, Packet, new_packet
 
+_COUNT_SLACK = 64  # steps between two clean-ups of the arrival-count ring
+_PLUS_ONE = bytes(range(1, 256)) + b"\xff"  # translate table: count + 1 (n <= 256 peers)
 _FULL = "full"  # the next packet does not fit in what is left of the budget
 _INF = float("inf")
 PolicyHook = Callable[[int, int, int, Any, int], None]
@@ -101,8 +103,10 @@ class Node:
         self.peers = [k for k in range(n) if k != nid]  # whose tuples a global tuple needs
         # how many peers' tuples of each step in the horizon have arrived, in a ring indexed
         # by step mod its length (n > 2; with two agents each new tuple of the peer
-        # completes its step); slots of steps below ``count_floor`` are stale
-        self.peer_count = [0] * (horizon + 2) if n > 2 else []
+        # completes its step); slots of steps below ``count_floor`` are stale. Bytes (so
+        # that a run of steps is counted with one ``translate``) while counts fit in one.
+        size = horizon + 2 + _COUNT_SLACK if n > 2 else 0
+        self.peer_count: bytearray | list[int] = bytearray(size) if n <= 256 else [0] * size
         self.count_floor = 0
         self.global_max = -1
         self.n_complete = 0
@@ -485,16 +489,17 @@ class Node:
         """
         cnt = self.peer_count
         size = len(cnt)
-        if lo > self.count_floor:  # steps that fell below the horizon free their slots
+        if lo >= self.count_floor + _COUNT_SLACK:  # free the slots below the horizon
             self._zero_slots(self.count_floor, lo)
             self.count_floor = lo
         need = self.n - 1
+        small = isinstance(cnt, bytearray)
         done: list[Run] = []
         for a, b in new:
             i = a % size
             while a < b:  # at most two pieces: the ring may wrap
                 j = min(size, i + b - a)
-                seg = [c + 1 for c in cnt[i:j]]
+                seg: Any = cnt[i:j].translate(_PLUS_ONE) if small else [c + 1 for c in cnt[i:j]]
                 cnt[i:j] = seg
                 if need in seg:
                     for k, c in enumerate(seg):
@@ -511,15 +516,16 @@ class Node:
     def _zero_slots(self, first: int, stop: int) -> None:
         cnt = self.peer_count
         size = len(cnt)
+        zero = bytearray if isinstance(cnt, bytearray) else lambda k: [0] * k
         if stop - first >= size:
-            cnt[:] = [0] * size
+            cnt[:] = zero(size)
             return
         i, j = first % size, stop % size
         if i < j:
-            cnt[i:j] = [0] * (j - i)
+            cnt[i:j] = zero(j - i)
         else:
-            cnt[i:] = [0] * (size - i)
-            cnt[:j] = [0] * j
+            cnt[i:] = zero(size - i)
+            cnt[:j] = zero(j)
 
     def rebuild_peer_count(self) -> None:
         """Recompute the arrival counts from the received tuples (after loading a state).
@@ -531,7 +537,7 @@ class Node:
         if self.n <= 2:
             return
         cnt = self.peer_count
-        cnt[:] = [0] * len(cnt)
+        cnt[:] = bytearray(len(cnt)) if isinstance(cnt, bytearray) else [0] * len(cnt)
         top = max((h._b[-1] for h in self.data_have if h._b), default=0)
         lo = max(0, top - self.horizon - 1)
         for k in self.peers:
