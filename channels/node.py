@@ -28,7 +28,8 @@ from channels.intervals import IntervalSet, Run
 from channels.packets import DATA, POLICY, Packet, new_packet
 
 _COUNT_SLACK = 64  # steps between two clean-ups of the arrival-count ring
-_PLUS_ONE = bytes(range(1, 256)) + b"\xff"  # translate table: count + 1 (n <= 256 peers)
+_PLUS_ONE = bytes(range(1, 256)) + b"\xff"  # translate table: count + 1
+_BYTE_COUNTS_MAX = 256  # agents up to which arrival counts (<= n - 1) fit in a byte
 _FULL = "full"  # the next packet does not fit in what is left of the budget
 _INF = float("inf")
 PolicyHook = Callable[[int, int, int, Any, int], None]
@@ -106,7 +107,8 @@ class Node:
         # completes its step); slots of steps below ``count_floor`` are stale. Bytes (so
         # that a run of steps is counted with one ``translate``) while counts fit in one.
         size = horizon + 2 + _COUNT_SLACK if n > 2 else 0
-        self.peer_count: bytearray | list[int] = bytearray(size) if n <= 256 else [0] * size
+        small = n <= _BYTE_COUNTS_MAX
+        self.peer_count: bytearray | list[int] = bytearray(size) if small else [0] * size
         self.count_floor = 0
         self.global_max = -1
         self.n_complete = 0

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import simpy
 
+import channels.node
 from channels.network import PHASES, Network
 from channels.packets import DATA
 from channels.state import load_network_state, network_state
@@ -94,12 +95,18 @@ CASES = {
 }
 
 
+@pytest.mark.parametrize("counts", ["bytes", "ints"])
 @pytest.mark.parametrize("name", sorted(CASES))
-def test_completed_tuples_match_the_delivery_log(name: str) -> None:
+def test_completed_tuples_match_the_delivery_log(
+    name: str, counts: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    if counts == "ints":  # the counts of networks of more than 256 agents
+        monkeypatch.setattr(channels.node, "_BYTE_COUNTS_MAX", 2)
     topology, extra = CASES[name]
     sc = scenario(topology, 400, **extra)
     completed: list[tuple[int, int, int]] = []
     net = build(sc, completed)
+    assert isinstance(net.nodes[0].peer_count, bytearray) == (counts == "bytes")
     net.run_slots(sc.slots)
     assert len(completed) == len(set(completed)), "a global tuple completed twice"
     want = oracle(net, sc.network.slots_per_step)
