@@ -19,29 +19,20 @@ import heapq
 from collections import deque
 
 from channels.intervals import Run
+from channels.logs import RowLog
 
 AOI_KINDS = ("policy", "data", "global", "replay")
 POLICY_AGE, DATA_AGE, GLOBAL_AGE, REPLAY_AGE = range(4)
 
 
-class AoiLog:
+class AoiLog(RowLog):
     """Change records ``(step, receiver, origin, kind, ref)``, appended as deliveries happen."""
 
-    __slots__ = ("rows",)
+    __slots__ = ()
     COLUMNS = ("step", "receiver", "origin", "kind", "ref")
-
-    def __init__(self) -> None:
-        self.rows: list[tuple[int, int, int, int, int]] = []
 
     def add(self, step: int, receiver: int, origin: int, kind: int, ref: int) -> None:
         self.rows.append((step, receiver, origin, kind, ref))
-
-    def __len__(self) -> int:
-        return len(self.rows)
-
-    def columns(self) -> dict[str, list[int]]:
-        cols = list(zip(*self.rows, strict=True)) if self.rows else [()] * 5
-        return {c: list(v) for c, v in zip(self.COLUMNS, cols, strict=True)}
 
 
 class ReplayWindow:

@@ -28,6 +28,7 @@ from simpy.events import NORMAL
 from channels.aoi import AoiLog
 from channels.config import NetworkConfig
 from channels.encoding import ItemSizes, check_sizes
+from channels.logs import COMPACT_ROWS, RowLog
 from channels.models import NEVER, ChannelModel, IdealChannel, Transmission, build_channel
 from channels.node import Node, PolicyHook, TupleHook
 from channels.packets import Packet
@@ -53,9 +54,10 @@ def no_gc() -> Iterator[None]:
             gc.enable()
 
 
-class DeliveryLog:
-    """Columnar record of every packet that reached a receiver."""
+class DeliveryLog(RowLog):
+    """Every packet that reached a receiver, one record each."""
 
+    __slots__ = ()
     COLUMNS = (
         "slot",
         "receiver",
@@ -69,16 +71,6 @@ class DeliveryLog:
         "bits",
         "new",
     )
-
-    def __init__(self) -> None:
-        self.rows: list[tuple[int, ...]] = []
-
-    def __len__(self) -> int:
-        return len(self.rows)
-
-    def columns(self) -> dict[str, np.ndarray]:
-        arr = np.asarray(self.rows, dtype=np.int64).reshape(len(self.rows), len(self.COLUMNS))
-        return {c: arr[:, k] for k, c in enumerate(self.COLUMNS)}
 
 
 def relay_sources(nbrs: Sequence[Sequence[int]], prune: bool) -> list[frozenset[int]]:
@@ -335,6 +327,12 @@ class Network:
             record((slot, r, j, sender, kind, seq, frag, count, hops, bits, new))
 
     # ------------------------------------------------------------------ driving
+    def compact_logs(self) -> None:
+        """Move the logs' recent records into compact blocks (between stretches of a run:
+        it costs a conversion per record, which writing the outputs would pay anyway)."""
+        self.aoi.compact(COMPACT_ROWS)
+        self.deliveries.compact(COMPACT_ROWS)
+
     def run_slots(self, end_slot: int) -> None:
         """Advance the kernel to the end of slot ``end_slot - 1`` (network-only runs)."""
         with no_gc():

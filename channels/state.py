@@ -127,14 +127,12 @@ def network_state(
         ],
         "sent_packets": net.sent_packets,
         "sent_bits": net.sent_bits,
-        "log_rows": [len(net.aoi.rows), len(net.deliveries.rows)],
+        "log_rows": [len(net.aoi), len(net.deliveries)],
     }
     arrays = dict(pay.arrays)
     aoi_from, delivery_from = log_from
-    arrays["aoi_rows"] = np.asarray(net.aoi.rows[aoi_from:], dtype=np.int64).reshape(-1, 5)
-    arrays["delivery_rows"] = np.asarray(
-        net.deliveries.rows[delivery_from:], dtype=np.int64
-    ).reshape(-1, len(net.deliveries.COLUMNS))
+    arrays["aoi_rows"] = net.aoi.array(aoi_from)
+    arrays["delivery_rows"] = net.deliveries.array(delivery_from)
     return st, arrays
 
 
@@ -150,9 +148,8 @@ def load_network_state(net: Network, st: dict[str, Any], arrays: dict[str, np.nd
         net.due.append((slot, [(s, r, _unpkt(p, arrays)) for s, r, p in heard]))
     net.sent_packets = st["sent_packets"]
     net.sent_bits = st["sent_bits"]
-    net.aoi.rows[:] = [tuple(r) for r in arrays["aoi_rows"].tolist()]  # nodes hold this list
-    rows = [tuple(r) for r in arrays["delivery_rows"].tolist()]
-    net.deliveries.rows[:] = [(*r[:-1], bool(r[-1])) for r in rows]  # the network holds it
+    net.aoi.load(arrays["aoi_rows"])
+    net.deliveries.load(arrays["delivery_rows"])
     net._attempts = {
         id(p): (set(missing), tries)
         for node, misses in zip(net.nodes, st["retx_missing"], strict=True)

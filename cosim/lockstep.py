@@ -193,6 +193,7 @@ class Lockstep:
             done = bool(res.done) or t_step >= horizon
             yield env.timeout(PHASES * ((n + 1) * k - 1) + TRAIN - env.now)
             self.net.flush((n + 1) * k)
+            self.net.compact_logs()
             self._apply_arrivals()
             t0 = time.perf_counter()
             stats.add_metrics(self.learners.train_step())

@@ -191,6 +191,7 @@ def run_traffic(
         bar.update(done)
         for step in _stops(sc.steps, done, every):
             net.run_slots(step * k)
+            net.compact_logs()
             bar.update(step)
             if checkpoint and every and step % every == 0 and step < sc.steps:
                 wall = wall_before + time.perf_counter() - t0

@@ -51,14 +51,37 @@ def test_replay_window_oldest_is_by_step_not_by_arrival() -> None:
 
 def test_aoi_log_columns() -> None:
     log = AoiLog()
-    assert log.columns() == {c: [] for c in AoiLog.COLUMNS}
+    assert {c: v.tolist() for c, v in log.columns().items()} == {c: [] for c in AoiLog.COLUMNS}
     log.add(3, 0, 1, 0, 2)
     log.add(4, 1, -1, 2, 4)
     assert len(log) == 2
-    assert log.columns() == {
+    assert {c: v.tolist() for c, v in log.columns().items()} == {
         "step": [3, 4],
         "receiver": [0, 1],
         "origin": [1, -1],
         "kind": [0, 2],
         "ref": [2, 4],
     }
+
+
+def test_compacted_log_keeps_every_record_in_order() -> None:
+    """Blocks and recent rows read back as one sequence, also from an offset and after load;
+    the list the engine appends to stays the same object."""
+    log = AoiLog()
+    rows = log.rows
+    want = [(s, s % 3, -1, s % 4, s // 2) for s in range(50)]
+    for k, r in enumerate(want):
+        log.add(*r)
+        if k in (9, 10, 31):
+            log.compact()
+    log.compact(min_rows=100)  # below the threshold: nothing moves
+    assert log.rows is rows and len(log.rows) == 50 - 32
+    assert len(log) == 50
+    assert log.array().tolist() == [list(r) for r in want]
+    for start in (0, 5, 10, 11, 31, 32, 49, 50):
+        assert log.array(start).tolist() == [list(r) for r in want[start:]]
+    assert log.columns()["ref"].tolist() == [r[4] for r in want]
+    other = AoiLog()
+    other.load(log.array(20))
+    other.add(*want[0])
+    assert other.array().tolist() == [list(r) for r in want[20:] + want[:1]]

@@ -132,4 +132,4 @@ def test_arrival_counts_survive_a_checkpoint() -> None:
     resumed.run_slots(sc.slots)
     assert [n.n_complete for n in resumed.nodes] == [n.n_complete for n in whole.nodes]
     assert done_resumed == [c for c in done_whole if c[1] >= half // sc.network.slots_per_step]
-    assert resumed.aoi.rows == whole.aoi.rows
+    assert np.array_equal(resumed.aoi.array(), whole.aoi.array())

@@ -72,8 +72,8 @@ def plain_channels(monkeypatch: pytest.MonkeyPatch) -> None:
 def outcome(net: Network) -> tuple[Any, ...]:
     state, arrays = network_state(net)
     return (
-        net.deliveries.rows,
-        net.aoi.rows,
+        net.deliveries.array().tolist(),
+        net.aoi.array().tolist(),
         net.sent_packets,
         net.sent_bits,
         json.dumps(state, sort_keys=True),

@@ -91,7 +91,7 @@ def test_reassembly_in_any_order(data, relay: bool) -> None:  # type: ignore[no-
         assert node.pol_have[o] == versions[o][-1]
         assert o not in node.pol_partial
     # one AoI record per exposure, in the same order
-    pol_rows = [(r[2], r[4]) for r in log.rows if r[3] == POLICY_AGE]
+    pol_rows = [(r[2], r[4]) for r in log.array().tolist() if r[3] == POLICY_AGE]
     assert pol_rows == [(o, v) for o, v, _, _ in exposed]
     # what a relay forwards: each origin's newest complete version, whole, one hop further
     sent = node.select(len(stream), math.inf, None)

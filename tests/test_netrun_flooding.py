@@ -110,7 +110,7 @@ def test_duplicates_are_suppressed() -> None:
         on_tuples=on_tuples,
     )
     net.run_slots(sc.slots)
-    rows = np.asarray(net.deliveries.rows)
+    rows = net.deliveries.array()
     new = rows[:, -1].astype(bool)
     assert (~new).sum() > 100, "flooding on a grid must produce duplicates"
     assert len(exposed) > 100
@@ -121,7 +121,7 @@ def test_duplicates_are_suppressed() -> None:
     for i, node in enumerate(net.nodes):
         assert node.n_complete == len(completed.get(i, IntervalSet()))
     # the AoI log: one policy record per exposure, refs increasing in each series
-    pol = [(r, o, ref) for step, r, o, kind, ref in net.aoi.rows if kind == 0]
+    pol = [(r, o, ref) for step, r, o, kind, ref in net.aoi.array().tolist() if kind == 0]
     assert sorted(pol) == sorted(exposed)
     # a policy fragment is news to a receiver at most once
     kind, recv, origin, seq, frag = rows[:, 4], rows[:, 1], rows[:, 2], rows[:, 5], rows[:, 6]
@@ -184,4 +184,4 @@ def test_record_deliveries_off_keeps_the_ages() -> None:
     off = build_traffic_network(scenario_from_dict(d))
     off.run_slots(1000)
     assert len(on.deliveries) > 0 and len(off.deliveries) == 0
-    assert off.aoi.rows == on.aoi.rows
+    assert np.array_equal(off.aoi.array(), on.aoi.array())
