@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from functools import partial
+from typing import ClassVar
 
 import numpy as np
 
@@ -57,7 +58,21 @@ class GapSampler:
 
 
 class ChannelModel:
-    """Base: every slot is an access opportunity and every neighbour hears every packet."""
+    """Base: every slot is an access opportunity and every neighbour hears every packet.
+
+    A model names the config class it is built from in ``CONFIG``; defining the subclass
+    registers it, so a channel kind added by a plugin module needs only its config (with a
+    ``KIND``) and its model. ``channels.conformance.check_channel`` tests one.
+    """
+
+    CONFIG: ClassVar[type[ChannelConfig] | None] = None
+    _by_config: ClassVar[dict[type[ChannelConfig], type[ChannelModel]]] = {}
+
+    def __init_subclass__(cls, **kwargs: object) -> None:
+        super().__init_subclass__(**kwargs)
+        cfg_cls = cls.__dict__.get("CONFIG")
+        if cfg_cls is not None:
+            ChannelModel._by_config[cfg_cls] = cls
 
     #: True when hearing depends on who else sent in the slot (collisions).
     joint = False
@@ -100,6 +115,8 @@ class ChannelModel:
 class IdealChannel(ChannelModel):
     """Every slot, every packet reaches every other agent (a central bus)."""
 
+    CONFIG = IdealChannelConfig
+
     def hear(
         self, slot: int, txs: Sequence[Transmission], nbrs: Sequence[Sequence[int]]
     ) -> Iterator[tuple[int, int, Packet]]:
@@ -112,6 +129,8 @@ class IdealChannel(ChannelModel):
 
 class BernoulliChannel(ChannelModel):
     """Independent access with probability p per slot; with access, all neighbours hear."""
+
+    CONFIG = BernoulliChannelConfig
 
     def __init__(
         self, cfg: BernoulliChannelConfig, n_agents: int, rng: np.random.Generator
@@ -138,6 +157,8 @@ class BernoulliChannel(ChannelModel):
 class AlohaChannel(BernoulliChannel):
     """Slotted ALOHA on one shared medium per neighbourhood: collisions destroy packets."""
 
+    CONFIG = AlohaChannelConfig
+
     joint = True
 
     def __init__(self, cfg: AlohaChannelConfig, n_agents: int, rng: np.random.Generator) -> None:
@@ -161,6 +182,8 @@ class AlohaChannel(BernoulliChannel):
 
 class ErasureChannel(ChannelModel):
     """Send every slot; each packet reaches each neighbour with probability q."""
+
+    CONFIG = ErasureChannelConfig
 
     def __init__(self, cfg: ErasureChannelConfig, n_agents: int, rng: np.random.Generator) -> None:
         super().__init__(cfg, n_agents, rng)
@@ -189,6 +212,8 @@ class GilbertElliottChannel(ChannelModel):
     The state of a link is advanced lazily from the last slot it was looked at, with the
     closed-form t-step transition of the two-state chain, so links cost per use.
     """
+
+    CONFIG = GilbertElliottChannelConfig
 
     def __init__(
         self, cfg: GilbertElliottChannelConfig, n_agents: int, rng: np.random.Generator
@@ -232,12 +257,9 @@ class GilbertElliottChannel(ChannelModel):
 
 
 def build_channel(cfg: ChannelConfig, n_agents: int, rng: np.random.Generator) -> ChannelModel:
-    """The model for a channel config."""
-    models: dict[type, type[ChannelModel]] = {
-        IdealChannelConfig: IdealChannel,
-        BernoulliChannelConfig: BernoulliChannel,
-        AlohaChannelConfig: AlohaChannel,
-        ErasureChannelConfig: ErasureChannel,
-        GilbertElliottChannelConfig: GilbertElliottChannel,
-    }
-    return models[type(cfg)](cfg, n_agents, rng)  # type: ignore[arg-type]
+    """The model registered for a channel config (looked up along the config's MRO)."""
+    for c in type(cfg).__mro__:
+        model = ChannelModel._by_config.get(c)
+        if model is not None:
+            return model(cfg, n_agents, rng)
+    raise ValueError(f"kind: no channel model is registered for {type(cfg).__name__}")

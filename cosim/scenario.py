@@ -11,6 +11,9 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import importlib
+import os
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -91,6 +94,13 @@ class Scenario:
     sweep: Any = field(
         default=None, metadata={"doc": "grid over dotted keys and seeds (cosim sweep)"}
     )
+    plugins: tuple[str, ...] = field(
+        default=(),
+        metadata={
+            "doc": "Python modules imported before the rest is validated: they register "
+            "extra task, learner or channel kinds (searched in the working directory first)"
+        },
+    )
 
     @property
     def learning(self) -> bool:
@@ -126,6 +136,29 @@ def _build_sweep(data: Any) -> Any:
     return build(SweepConfig, data, "sweep")
 
 
+def import_plugins(names: Any) -> None:
+    """Import each plugin module (by name, the working directory searched first)."""
+    if names is None:
+        return
+    if not isinstance(names, list | tuple) or not all(isinstance(n, str) for n in names):
+        raise ConfigError("plugins", f"expected a list of module names, got {names!r}")
+    here = os.getcwd()
+    added = here not in sys.path
+    if added:
+        sys.path.insert(0, here)
+    try:
+        for k, name in enumerate(names):
+            try:
+                importlib.import_module(name)
+            except Exception as exc:  # the plugin's own error, reported as the user's
+                raise ConfigError(
+                    f"plugins[{k}]", f"cannot import {name!r}: {type(exc).__name__}: {exc}"
+                ) from None
+    finally:
+        if added:
+            sys.path.remove(here)
+
+
 def scenario_from_dict(data: Any) -> Scenario:
     """Validate raw scenario data; raise ``ConfigError`` naming the dotted field."""
     if not isinstance(data, dict):
@@ -133,6 +166,7 @@ def scenario_from_dict(data: Any) -> Scenario:
     unknown = sorted(set(data) - SECTIONS)
     if unknown:
         raise ConfigError(unknown[0], f"unknown key (known: {', '.join(sorted(SECTIONS))})")
+    import_plugins(data.get("plugins"))
     plain = {k: v for k, v in data.items() if k not in ("task", "learner", "sweep")}
     base = build(Scenario, plain)
     task = _build_task(data["task"]) if data.get("task") is not None else None
@@ -230,6 +264,8 @@ def scenario_to_dict(sc: Scenario) -> dict[str, Any]:
     for key in ("traffic", "task", "learner", "sweep"):
         if out.get(key) is None:
             out.pop(key, None)
+    if not out.get("plugins"):  # absent rather than empty: older configs compare equal
+        out.pop("plugins", None)
     return out
 
 
