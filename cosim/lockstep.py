@@ -30,8 +30,17 @@ from channels import ACT, PHASES, TRAIN, ItemSizes, Network
 from channels.intervals import Run
 from cosim.analytics import aoi_frame
 from cosim.configload import ConfigError
-from cosim.netrun import RunResult, deliveries_frame, network_summary, seeds
-from cosim.outputs import write_json, write_parquet, write_text
+from cosim.netrun import (
+    LogParts,
+    RunResult,
+    deliveries_frame,
+    load_log_parts,
+    network_summary,
+    remove_checkpoint,
+    save_log_part,
+    seeds,
+)
+from cosim.outputs import atomic_write_bytes, write_json, write_parquet, write_text
 from cosim.progress import Progress
 from cosim.scenario import Scenario, dump_scenario
 
@@ -148,6 +157,7 @@ class Lockstep:
         self.steps_done = start_step
         self.train_time = 0.0
         self.checkpoint_path: Path | None = None
+        self.log_parts = LogParts([])  # the log rows the checkpoints have written so far
         self.resumed_from = start_step
         self._arrived: list[tuple[int, int, Any]] = []  # policy versions not yet handed over
 
@@ -265,6 +275,7 @@ class Lockstep:
 
 
 CHECKPOINT = "checkpoint.pt"
+LEARNERS = "learners.pt"
 
 
 def save_checkpoint(ls: Lockstep, path: Path) -> None:
@@ -274,9 +285,8 @@ def save_checkpoint(ls: Lockstep, path: Path) -> None:
 
     import torch
 
-    from channels.state import network_state
-
-    net_state, arrays = network_state(ls.net)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    net_state, arrays = save_log_part(ls.net, path, ls.log_parts)
     task_state = ls.task.state_dict() if hasattr(ls.task, "state_dict") else None
     meta = {
         "config": dump_scenario(ls.sc),
@@ -287,6 +297,7 @@ def save_checkpoint(ls: Lockstep, path: Path) -> None:
         "eval_rng": ls.eval_rng.bit_generator.state,
         "task": task_state,
         "network": net_state,
+        "log_parts": ls.log_parts.files,
     }
     tensors = {f"net/{k}": torch.from_numpy(np.ascontiguousarray(v)) for k, v in arrays.items()}
     store = ls.store
@@ -297,7 +308,6 @@ def save_checkpoint(ls: Lockstep, path: Path) -> None:
     tensors["copies"] = torch.from_numpy(ls.copies.copy())
     blob = {"meta": json.dumps(meta), "tensors": tensors, "learners": ls.learners.state_dict()}
     tmp = path.with_name(f".{path.name}.tmp")
-    path.parent.mkdir(parents=True, exist_ok=True)
     torch.save(blob, tmp)
     tmp.replace(path)
 
@@ -317,7 +327,8 @@ def load_checkpoint(sc: Scenario, path: Path) -> Lockstep:
     ls = Lockstep(sc, start_step=meta["steps_done"])
     tensors = blob["tensors"]
     arrays = {k[4:]: v.numpy() for k, v in tensors.items() if k.startswith("net/")}
-    load_network_state(ls.net, meta["network"], arrays)
+    ls.log_parts, logs = load_log_parts(path, meta["log_parts"], meta["network"]["log_rows"])
+    load_network_state(ls.net, meta["network"], {**arrays, **logs})
     for name in ("s", "a", "s2"):
         for i, arr in enumerate(getattr(ls.store, name)):
             arr[...] = tensors[f"store/{name}/{i}"].numpy()
@@ -340,6 +351,10 @@ def run_learning(
     ckpt = out / CHECKPOINT
     if resume:
         if not ckpt.exists():
+            if (out / "summary.json").is_file():
+                raise ConfigError(
+                    "--resume", f"{out} holds a finished run; run without --resume to redo it"
+                )
             raise ConfigError("--resume", f"no checkpoint in {out} (set train.checkpoint_every)")
         ls = load_checkpoint(sc, ckpt)
     else:
@@ -363,6 +378,21 @@ def run_learning(
     write_parquet(out / "deliveries.parquet", deliveries_frame(res.network.deliveries))
     write_parquet(out / "aoi.parquet", aoi_frame(res.network.aoi))
     write_parquet(out / "epochs.parquet", epochs)
+    save_learners(ls, out / LEARNERS)
     summary = network_summary(sc, res)
     write_json(out / "summary.json", summary)
+    remove_checkpoint(ckpt)  # the outputs and learners.pt replace it
     return summary
+
+
+def save_learners(ls: Lockstep, path: Path) -> None:
+    """The learners' final state (networks, targets, copies, optimisers, replay, RNGs),
+    loadable into ``build_learners(cfg, obs_dims, act_dims, seed)`` with
+    ``load_state_dict(torch.load(path, weights_only=True))``."""
+    import io
+
+    import torch
+
+    buf = io.BytesIO()
+    torch.save(ls.learners.state_dict(), buf)
+    atomic_write_bytes(path, buf.getvalue())

@@ -90,10 +90,15 @@ def _write_npz(path: Path, **arrays: np.ndarray) -> None:
     atomic_write_bytes(path, buf.getvalue())
 
 
-def save_traffic_checkpoint(
-    net: Network, sc: Scenario, path: Path, steps: int, wall: float, parts: LogParts
-) -> None:
-    """The network after ``steps`` steps, atomically: a new log part, then the state."""
+def save_log_part(
+    net: Network, path: Path, parts: LogParts
+) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """Write the log rows added since the last checkpoint as the next part file beside
+    ``path``; return the network state and the arrays left for the checkpoint proper.
+
+    The part goes first: a crash before the checkpoint is rewritten leaves the previous
+    checkpoint, which lists only the parts before this one (this one is overwritten next).
+    """
     from channels.state import network_state
 
     state, arrays = network_state(net, parts.saved)
@@ -105,6 +110,40 @@ def save_traffic_checkpoint(
     )
     parts.files.append(name)
     parts.saved = (state["log_rows"][0], state["log_rows"][1])
+    return state, arrays
+
+
+def load_log_parts(
+    path: Path, files: list[str], counted: list[int]
+) -> tuple[LogParts, dict[str, np.ndarray]]:
+    """Read the log parts a checkpoint lists (``aoi_rows``, ``delivery_rows``), checking
+    that they add up to the rows the checkpoint ``counted``."""
+    logs: dict[str, list[np.ndarray]] = {"aoi_rows": [], "delivery_rows": []}
+    for name in files:
+        part = path.with_name(name)
+        if not part.is_file():
+            raise ConfigError("--resume", f"checkpoint part {part} is missing")
+        with np.load(part, allow_pickle=False) as z:
+            for key, chunks in logs.items():
+                chunks.append(z[key])
+    widths = {"aoi_rows": 5, "delivery_rows": len(DeliveryLog.COLUMNS)}
+    arrays = {
+        key: np.concatenate(chunks).reshape(-1, widths[key])
+        if chunks
+        else np.zeros((0, widths[key]), np.int64)
+        for key, chunks in logs.items()
+    }
+    saved = (len(arrays["aoi_rows"]), len(arrays["delivery_rows"]))
+    if list(saved) != list(counted):
+        raise ConfigError("--resume", f"checkpoint parts in {path.parent} do not add up")
+    return LogParts(list(files), saved), arrays
+
+
+def save_traffic_checkpoint(
+    net: Network, sc: Scenario, path: Path, steps: int, wall: float, parts: LogParts
+) -> None:
+    """The network after ``steps`` steps, atomically: a new log part, then the state."""
+    state, arrays = save_log_part(net, path, parts)
     meta = {
         "config": dump_scenario(sc),
         "steps_done": steps,
@@ -133,30 +172,17 @@ def load_traffic_checkpoint(sc: Scenario, path: Path) -> tuple[Network, int, flo
     meta = json.loads(str(arrays.pop("__meta__")))
     if meta["config"] != dump_scenario(sc):
         raise ConfigError("--resume", f"the scenario differs from the one checkpointed in {path}")
-    logs: dict[str, list[np.ndarray]] = {"aoi_rows": [], "delivery_rows": []}
-    for name in meta["log_parts"]:
-        part = path.with_name(name)
-        if not part.is_file():
-            raise ConfigError("--resume", f"checkpoint part {part} is missing")
-        with np.load(part, allow_pickle=False) as z:
-            for key, chunks in logs.items():
-                chunks.append(z[key])
-    arrays["aoi_rows"] = np.concatenate(logs["aoi_rows"]).reshape(-1, 5)
-    arrays["delivery_rows"] = np.concatenate(logs["delivery_rows"]).reshape(
-        -1, len(DeliveryLog.COLUMNS)
-    )
     state = meta["network"]
-    saved = (len(arrays["aoi_rows"]), len(arrays["delivery_rows"]))
-    if list(saved) != state["log_rows"]:
-        raise ConfigError("--resume", f"checkpoint parts in {path.parent} do not add up")
+    parts, logs = load_log_parts(path, meta["log_parts"], state["log_rows"])
+    arrays.update(logs)
     steps = int(meta["steps_done"])
     net = build_traffic_network(sc, start_slot=steps * sc.network.slots_per_step)
     load_network_state(net, state, arrays)
-    return net, steps, float(meta["wall_s"]), LogParts(list(meta["log_parts"]), saved)
+    return net, steps, float(meta["wall_s"]), parts
 
 
-def remove_traffic_checkpoint(path: Path) -> None:
-    """Delete a checkpoint and its log parts (a finished run's logs replace them)."""
+def remove_checkpoint(path: Path) -> None:
+    """Delete a checkpoint and its log parts (a finished run's outputs replace them)."""
     for part in path.parent.glob(f"{path.stem}.log-*.npz"):
         part.unlink(missing_ok=True)
     path.unlink(missing_ok=True)
@@ -265,5 +291,5 @@ def write_network_outputs(sc: Scenario, res: RunResult, out: Path) -> dict[str, 
     write_parquet(out / "aoi.parquet", aoi_frame(res.network.aoi))
     summary = network_summary(sc, res)
     write_json(out / "summary.json", summary)
-    remove_traffic_checkpoint(out / NET_CHECKPOINT)
+    remove_checkpoint(out / NET_CHECKPOINT)
     return summary

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
@@ -10,6 +11,7 @@ import pandas as pd
 import pytest
 
 from cosim.analytics import aoi_frame
+from cosim.configload import ConfigError
 from cosim.lockstep import Lockstep, run_learning
 from cosim.scenario import scenario_from_dict
 
@@ -142,7 +144,7 @@ def test_resume_after_kill_equals_uninterrupted(tmp_path: Path) -> None:
     inner = ls.learners.train_step
 
     def train_step() -> dict[str, float]:
-        if ls.steps_done == 110:  # after the checkpoint at epoch 3 (step 75)
+        if ls.steps_done == 160:  # after the checkpoints at epochs 3 and 6 (steps 75, 150)
             raise Crash
         return inner()
 
@@ -156,9 +158,31 @@ def test_resume_after_kill_equals_uninterrupted(tmp_path: Path) -> None:
 
     blob = torch.load(tmp_path / "cut" / "checkpoint.pt", weights_only=True)
     assert "learners" in blob
+    # each checkpoint wrote only the log rows added since the one before
+    meta = json.loads(blob["meta"])
+    parts = sorted((tmp_path / "cut").glob("checkpoint.log-*.npz"))
+    assert [p.name for p in parts] == meta["log_parts"] and len(parts) == 2
+    sizes = []
+    for part in parts:
+        with np.load(part) as z:
+            sizes.append((len(z["aoi_rows"]), len(z["delivery_rows"])))
+    assert [sum(col) for col in zip(*sizes, strict=True)] == meta["network"]["log_rows"]
+    assert all(
+        0 < n < total for n, total in zip(sizes[1], meta["network"]["log_rows"], strict=True)
+    )
 
     run_learning(sc, tmp_path / "cut", resume=True, progress=False)
     for name in ("epochs.parquet", "aoi.parquet", "deliveries.parquet"):
         a = pd.read_parquet(tmp_path / "full" / name)
         b = pd.read_parquet(tmp_path / "cut" / name)
         pd.testing.assert_frame_equal(a, b)
+    # a finished run keeps its final learners, not the checkpoint
+    assert not list((tmp_path / "cut").glob("checkpoint*"))
+    full, cut = (
+        torch.load(tmp_path / d / "learners.pt", weights_only=True) for d in ("full", "cut")
+    )
+    for key in ("actors", "critics"):
+        assert torch.equal(full[key], cut[key])
+    assert torch.equal(full["replay"]["data"], cut["replay"]["data"])
+    with pytest.raises(ConfigError, match="holds a finished run"):
+        run_learning(sc, tmp_path / "cut", resume=True, progress=False)
