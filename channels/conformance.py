@@ -92,6 +92,8 @@ def check_channel(
     sender (any other node for a channel that ignores the topology, like ``ideal``), and a
     state taken mid-run and loaded into a fresh network continues exactly.
     """
+    if n_agents < 3:
+        raise ValueError(f"n_agents: the test ring needs at least 3 nodes, got {n_agents}")
     try:
         model = build_channel(cfg, n_agents, np.random.default_rng(seed))
     except ValueError as exc:

@@ -38,12 +38,14 @@ class RowLog:
         if n == 0 or n <= min_rows:
             return
         block = np.asarray(self.rows, dtype=np.int64).reshape(n, len(self.COLUMNS))
+        block.flags.writeable = False  # array() hands out views of it
         self._blocks.append(block)
         self._n_blocked += n
         self.rows.clear()
 
     def array(self, start: int = 0) -> np.ndarray:
-        """Records ``start`` onwards as one ``[n, len(COLUMNS)]`` int64 array."""
+        """Records ``start`` onwards as one ``[n, len(COLUMNS)]`` int64 array (read-only: it
+        may be a view of the log's own storage)."""
         self.compact()
         parts, first = [], 0
         for block in self._blocks:
@@ -60,7 +62,8 @@ class RowLog:
 
     def load(self, arr: np.ndarray) -> None:
         """Replace the contents by ``arr`` (``[n, len(COLUMNS)]``), e.g. from a checkpoint."""
-        block = np.asarray(arr, dtype=np.int64).reshape(-1, len(self.COLUMNS))
+        block = np.array(arr, dtype=np.int64).reshape(-1, len(self.COLUMNS))
+        block.flags.writeable = False
         self.rows.clear()
         self._blocks = [block] if len(block) else []
         self._n_blocked = len(block)

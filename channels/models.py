@@ -71,8 +71,17 @@ class ChannelModel:
     def __init_subclass__(cls, **kwargs: object) -> None:
         super().__init_subclass__(**kwargs)
         cfg_cls = cls.__dict__.get("CONFIG")
-        if cfg_cls is not None:
-            ChannelModel._by_config[cfg_cls] = cls
+        if cfg_cls is None:
+            return
+        other = ChannelModel._by_config.get(cfg_cls)
+        if other is not None and (other.__module__, other.__qualname__) != (
+            cls.__module__,
+            cls.__qualname__,
+        ):  # a module reload registers the same class again
+            raise TypeError(
+                f"CONFIG: {cfg_cls.__name__} already has the model {other.__qualname__}"
+            )
+        ChannelModel._by_config[cfg_cls] = cls
 
     #: True when hearing depends on who else sent in the slot (collisions).
     joint = False
@@ -257,9 +266,17 @@ class GilbertElliottChannel(ChannelModel):
 
 
 def build_channel(cfg: ChannelConfig, n_agents: int, rng: np.random.Generator) -> ChannelModel:
-    """The model registered for a channel config (looked up along the config's MRO)."""
+    """The model registered for a channel config, built."""
+    return model_for(cfg)(cfg, n_agents, rng)
+
+
+def model_for(cfg: ChannelConfig) -> type[ChannelModel]:
+    """The model class registered for a channel config (looked up along the config's MRO)."""
     for c in type(cfg).__mro__:
         model = ChannelModel._by_config.get(c)
         if model is not None:
-            return model(cfg, n_agents, rng)
-    raise ValueError(f"kind: no channel model is registered for {type(cfg).__name__}")
+            return model
+    raise ValueError(
+        f"channel.kind: no channel model is registered for {type(cfg).__name__} "
+        "(define a ChannelModel subclass with CONFIG set to it)"
+    )

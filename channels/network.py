@@ -128,6 +128,8 @@ class Network:
         horizon = (
             max(cfg.schedule.tuple_queue, cfg.routing.relay_max_age) + cfg.delay_slots // self.k + 2
         )
+        if end_slot != NEVER:  # a horizon longer than the run changes nothing; what it sizes
+            horizon = min(horizon, end_slot // self.k + 2)  # (arrival counts) stays bounded
         self.aoi = AoiLog()
         self.deliveries = DeliveryLog()
         src = list(sources) if sources is not None else [True] * n

@@ -327,8 +327,12 @@ def load_checkpoint(sc: Scenario, path: Path) -> Lockstep:
     ls = Lockstep(sc, start_step=meta["steps_done"])
     tensors = blob["tensors"]
     arrays = {k[4:]: v.numpy() for k, v in tensors.items() if k.startswith("net/")}
-    ls.log_parts, logs = load_log_parts(path, meta["log_parts"], meta["network"]["log_rows"])
-    load_network_state(ls.net, meta["network"], {**arrays, **logs})
+    if "log_parts" in meta:
+        ls.log_parts, logs = load_log_parts(path, meta["log_parts"], meta["network"]["log_rows"])
+        arrays.update(logs)
+    # else a checkpoint of an earlier version, whose arrays hold the whole logs; the next
+    # checkpoint then writes them all as its first part
+    load_network_state(ls.net, meta["network"], arrays)
     for name in ("s", "a", "s2"):
         for i, arr in enumerate(getattr(ls.store, name)):
             arr[...] = tensors[f"store/{name}/{i}"].numpy()

@@ -186,6 +186,8 @@ def remove_checkpoint(path: Path) -> None:
     for part in path.parent.glob(f"{path.stem}.log-*.npz"):
         part.unlink(missing_ok=True)
     path.unlink(missing_ok=True)
+    for tmp in path.parent.glob(f".{path.name}.*"):  # a write cut short by a kill
+        tmp.unlink(missing_ok=True)
 
 
 def _stops(steps: int, done: int, every: int) -> list[int]:

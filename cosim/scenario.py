@@ -143,20 +143,15 @@ def import_plugins(names: Any) -> None:
     if not isinstance(names, list | tuple) or not all(isinstance(n, str) for n in names):
         raise ConfigError("plugins", f"expected a list of module names, got {names!r}")
     here = os.getcwd()
-    added = here not in sys.path
-    if added:
+    if here not in sys.path:  # kept there: a plugin may import its helpers later on
         sys.path.insert(0, here)
-    try:
-        for k, name in enumerate(names):
-            try:
-                importlib.import_module(name)
-            except Exception as exc:  # the plugin's own error, reported as the user's
-                raise ConfigError(
-                    f"plugins[{k}]", f"cannot import {name!r}: {type(exc).__name__}: {exc}"
-                ) from None
-    finally:
-        if added:
-            sys.path.remove(here)
+    for k, name in enumerate(names):
+        try:
+            importlib.import_module(name)
+        except Exception as exc:  # the plugin's own error, reported as the user's
+            raise ConfigError(
+                f"plugins[{k}]", f"cannot import {name!r}: {type(exc).__name__}: {exc}"
+            ) from None
 
 
 def scenario_from_dict(data: Any) -> Scenario:
@@ -194,6 +189,7 @@ def scenario_from_dict(data: Any) -> Scenario:
                     f"traffic.sources[{k}]", f"agent {s} does not exist (agents are 0..{n - 1})"
                 )
     _check_network(base.network, traffic)
+    _check_implemented(base.network, task, learner)
     if task is not None:
         task_n = getattr(task, "n_agents", None)
         if task_n is not None and task_n != n:
@@ -223,6 +219,28 @@ def _check_network(net: NetworkConfig, traffic: TrafficConfig | None) -> None:
         except ValueError as exc:
             fld, _, problem = str(exc).partition(": ")
             raise ConfigError(f"network.{fld}", problem) from None
+
+
+def _check_implemented(net: NetworkConfig, task: Any, learner: Any) -> None:
+    """Every kind named has something that builds it (a plugin may define only a config)."""
+    from channels.models import model_for
+
+    try:
+        model_for(net.channel)
+    except ValueError as exc:
+        raise ConfigError("network.channel.kind", str(exc).partition(": ")[2]) from None
+    if task is not None:
+        from cosim.tasks import TaskConfig
+
+        if type(task).build is TaskConfig.build:
+            raise ConfigError("task.kind", f"{type(task).__name__} does not define build()")
+    if learner is not None:
+        from learners import Learners
+
+        try:
+            Learners.class_for(learner)
+        except ValueError as exc:
+            raise ConfigError("learner.kind", str(exc).partition(": ")[2]) from None
 
 
 def read_yaml(path: str | Path) -> dict[str, Any]:

@@ -61,7 +61,10 @@ class Learners(abc.ABC):
         for c in type(cfg).__mro__:
             if c in Learners._by_config:
                 return Learners._by_config[c]
-        raise ValueError(f"KIND: no learner registered for {type(cfg).__name__}")
+        raise ValueError(
+            f"kind: no learner is registered for {type(cfg).__name__} "
+            "(define a Learners subclass with CONFIG set to it)"
+        )
 
     def __init__(
         self, cfg: LearnerConfig, obs_dims: Sequence[int], act_dims: Sequence[int], seed: int

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import io
 import math
+import numbers
 from collections.abc import Sequence
 from typing import Any
 
@@ -131,11 +132,11 @@ def check_learners(
         if [ln.replay_size(i) for i in range(ln.n_agents)] != [rows] * ln.n_agents:
             _fail(f"after storing {rows} tuples per agent the replay sizes are wrong")
         runs.append(_script(ln, steps, seed))
+    for name, value in runs[0][1]:
+        if not isinstance(value, numbers.Real) or not math.isfinite(value):
+            _fail(f"train_step(): metric {name!r} must be a finite number, got {value!r}")
     if runs[0] != runs[1]:
         _fail("the same seed and calls gave different actions, metrics or policies")
-    for name, value in runs[0][1]:
-        if not isinstance(value, float) or not math.isfinite(value):
-            _fail(f"train_step(): metric {name!r} must be a finite float, got {value!r}")
 
     first = _build(cfg, obs, act, seed)
     _fill(first, rows, seed)

@@ -5,6 +5,7 @@ m was within its horizon, and step m is complete once it holds m from every peer
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -133,3 +134,27 @@ def test_arrival_counts_survive_a_checkpoint() -> None:
     assert [n.n_complete for n in resumed.nodes] == [n.n_complete for n in whole.nodes]
     assert done_resumed == [c for c in done_whole if c[1] >= half // sc.network.slots_per_step]
     assert np.array_equal(resumed.aoi.array(), whole.aoi.array())
+
+
+def test_a_horizon_longer_than_the_run_is_cut_to_the_run() -> None:
+    """Queues and relay ages far beyond the run behave as unbounded and cost nothing."""
+
+    def run(age: int) -> Network:
+        sc = scenario({"kind": "ring", "n_agents": 5}, 200)
+        net_cfg = sc.network
+        sc = replace(
+            sc,
+            network=replace(
+                net_cfg,
+                schedule=replace(net_cfg.schedule, tuple_queue=age),
+                routing=replace(net_cfg.routing, relay_max_age=age),
+            ),
+        )
+        net = build(sc)
+        net.run_slots(sc.slots)
+        return net
+
+    huge, long = run(10**9), run(1000)
+    assert all(len(node.peer_count) <= 200 + 4 + 64 for node in huge.nodes)  # steps + slack
+    assert np.array_equal(huge.aoi.array(), long.aoi.array())
+    assert np.array_equal(huge.deliveries.array(), long.deliveries.array())

@@ -283,3 +283,81 @@ def test_a_missing_plugin_is_a_one_line_error(tmp_path: Path) -> None:
     lines = run.stderr.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in run.stderr
     assert lines[0].startswith("error: plugins[0]: cannot import 'no_such_module'")
+
+
+class _ForgetfulSpread(SpreadTask):
+    """Persistent agents, but a loaded state is ignored."""
+
+    def load_state_dict(self, state):  # type: ignore[no-untyped-def]
+        pass
+
+
+def test_task_state_round_trip_is_checked() -> None:
+    check_task(SpreadConfig(reset_agents=False))
+    with pytest.raises(AssertionError, match="did not continue exactly"):
+        check_task(lambda: _ForgetfulSpread(SpreadConfig(reset_agents=False)))
+
+
+def test_a_second_model_for_one_config_is_refused() -> None:
+    with pytest.raises(TypeError, match="already has the model"):
+
+        class _Again(BernoulliChannel):
+            CONFIG = _FarConfig
+
+
+CONFIG_ONLY = """
+from dataclasses import dataclass
+from typing import ClassVar
+
+from channels.config import ChannelConfig
+from cosim.tasks.base import TaskConfig
+from learners.config import LearnerConfig
+
+
+@dataclass(frozen=True)
+class LonelyChannel(ChannelConfig):  # a subclass of a built-in config would use its model
+    KIND: ClassVar[str] = "lonely"
+    bits_per_slot: int = 15000
+
+
+@dataclass(frozen=True)
+class LonelyTask(TaskConfig):
+    KIND = "lonely_task"
+
+
+@dataclass(frozen=True)
+class LonelyLearner(LearnerConfig):
+    KIND: ClassVar[str] = "lonely_learner"
+"""
+
+
+@pytest.mark.parametrize(
+    ("edit", "field"),
+    [
+        ({"channel": "{kind: lonely}"}, "network.channel.kind: no channel model"),
+        ({"task": "{kind: lonely_task}"}, "task.kind: LonelyTask does not define build()"),
+        ({"learner": "{kind: lonely_learner}"}, "learner.kind: no learner is registered"),
+    ],
+)
+def test_a_plugin_kind_without_implementation_fails_validation(
+    tmp_path: Path, edit: dict[str, str], field: str
+) -> None:
+    (tmp_path / "lonely.py").write_text(CONFIG_ONLY)
+    text = SCENARIO.replace("my_kinds", "lonely")
+    text = text.replace("{kind: every_other, bits_per_slot: 15000}", "{kind: bernoulli}")
+    text = text.replace("{kind: drift, n_agents: 2, horizon: 10}", "{kind: spread}")
+    for key, value in edit.items():
+        lines = [ln for ln in text.splitlines() if not ln.strip().startswith(f"{key}:")]
+        if key == "channel":
+            lines.insert(lines.index("network:") + 1, f"  channel: {value}")
+        else:
+            lines.append(f"{key}: {value}")
+        text = "\n".join(lines) + "\n"
+    (tmp_path / "s.yaml").write_text(text)
+    run = subprocess.run(
+        [*_cosim(), "validate", "s.yaml"], cwd=tmp_path, capture_output=True, text=True
+    )
+    assert run.returncode == 2, run.stdout
+    lines = run.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in run.stderr, run.stderr
+    assert lines[0].startswith("error: " + field), lines[0]

@@ -127,6 +127,59 @@ def test_epochs_and_summary_contents(tmp_path: Path) -> None:
     ]
 
 
+class Crash(RuntimeError):
+    pass
+
+
+def crash_at(sc: Any, out: Path, step: int) -> None:
+    """Run with checkpoints into ``out`` and 'crash' when ``step`` steps are done."""
+    ls = Lockstep(sc)
+    ls.checkpoint_path = out / "checkpoint.pt"
+    inner = ls.learners.train_step
+
+    def train_step() -> dict[str, float]:
+        if ls.steps_done == step:
+            raise Crash
+        return inner()
+
+    ls.learners.train_step = train_step  # type: ignore[method-assign]
+    with pytest.raises(Crash):
+        ls.run(progress=False)
+
+
+LEARN_CKPT = {"eval_every": 2, "eval_episodes": 1, "checkpoint_every": 3}
+
+
+def test_resume_from_a_checkpoint_of_an_earlier_version(tmp_path: Path) -> None:
+    """Before log parts, a learning checkpoint held the whole logs itself."""
+    import torch
+
+    sc = scenario(
+        {"kind": "bernoulli", "p": 0.4, "bits_per_slot": 15000}, steps=200, train=LEARN_CKPT
+    )
+    run_learning(sc, tmp_path / "full", progress=False)
+    cut = tmp_path / "cut"
+    crash_at(sc, cut, 160)
+    ckpt = cut / "checkpoint.pt"
+    blob = torch.load(ckpt, weights_only=True)
+    meta = json.loads(blob["meta"])
+    for key in ("aoi_rows", "delivery_rows"):
+        chunks = []
+        for name in meta["log_parts"]:
+            with np.load(cut / name) as z:
+                chunks.append(z[key])
+        blob["tensors"][f"net/{key}"] = torch.from_numpy(np.concatenate(chunks))
+    for name in meta.pop("log_parts"):
+        (cut / name).unlink()
+    blob["meta"] = json.dumps(meta)
+    torch.save(blob, ckpt)
+    run_learning(sc, cut, resume=True, progress=False)
+    for name in ("epochs.parquet", "aoi.parquet", "deliveries.parquet"):
+        pd.testing.assert_frame_equal(
+            pd.read_parquet(tmp_path / "full" / name), pd.read_parquet(cut / name)
+        )
+
+
 def test_resume_after_kill_equals_uninterrupted(tmp_path: Path) -> None:
     """Run to a checkpoint, 'crash', resume: results equal an uninterrupted run."""
     sc = scenario(
@@ -135,22 +188,7 @@ def test_resume_after_kill_equals_uninterrupted(tmp_path: Path) -> None:
         train={"eval_every": 2, "eval_episodes": 1, "checkpoint_every": 3},
     )
     run_learning(sc, tmp_path / "full", progress=False)
-
-    class Crash(RuntimeError):
-        pass
-
-    ls = Lockstep(sc)
-    ls.checkpoint_path = tmp_path / "cut" / "checkpoint.pt"
-    inner = ls.learners.train_step
-
-    def train_step() -> dict[str, float]:
-        if ls.steps_done == 160:  # after the checkpoints at epochs 3 and 6 (steps 75, 150)
-            raise Crash
-        return inner()
-
-    ls.learners.train_step = train_step  # type: ignore[method-assign]
-    with pytest.raises(Crash):
-        ls.run(progress=False)
+    crash_at(sc, tmp_path / "cut", 160)  # after the checkpoints at epochs 3 and 6 (75, 150)
     assert (tmp_path / "cut" / "checkpoint.pt").exists()
     assert not (tmp_path / "cut" / "summary.json").exists()
 

@@ -6,6 +6,7 @@ that does not hold; the project's own tests run it over every registered task ki
 
 from __future__ import annotations
 
+import json
 from collections.abc import Callable
 from typing import Any
 
@@ -79,8 +80,11 @@ def check_task(make: TaskConfig | Callable[[], Task], *, seed: int = 0, epochs: 
     finite float state per agent of the sizes in ``spec``; ``step`` returns a
     :class:`StepResult` with one finite reward per agent and a bool ``done`` that is True by
     ``spec.horizon`` steps; actions outside [-1, 1] are accepted (the task clips them); a
-    wrong number of actions raises ``ValueError``; ``reset`` starts a new epoch after
-    ``done``; the same reset seed and actions give the same trajectory; ``close`` works.
+    wrong number of actions raises ``ValueError``; ``reset`` can be called again after
+    ``done`` and the next epoch runs to ``done`` too; the same reset seed and actions give
+    the same trajectory; ``close`` works. A task with ``state_dict``/``load_state_dict``
+    (what the checkpoints of a learning run store, at epoch boundaries) must give a
+    JSON-serialisable state, and a fresh task loaded with it must continue exactly.
     """
     factory: Callable[[], Task] = make.build if isinstance(make, TaskConfig) else make
     task = factory()
@@ -104,3 +108,26 @@ def check_task(make: TaskConfig | Callable[[], Task], *, seed: int = 0, epochs: 
     for k, (a, b) in enumerate(zip(*traces, strict=True)):
         if not _same(a, b):
             _fail(f"epoch {k}: the same reset seed and actions gave different trajectories")
+    if hasattr(task, "state_dict") and hasattr(task, "load_state_dict"):
+        _check_state_round_trip(factory, seed)
+
+
+def _check_state_round_trip(factory: Callable[[], Task], seed: int) -> None:
+    first = factory()
+    rng, act_rng = np.random.default_rng(seed), np.random.default_rng(seed + 1)
+    _episode(first, rng, act_rng)
+    state = first.state_dict()  # type: ignore[attr-defined]
+    try:
+        state = json.loads(json.dumps(state))
+    except TypeError as exc:
+        _fail(f"state_dict() must be JSON-serialisable: {exc}")
+    resumed = factory()
+    resumed.load_state_dict(state)  # type: ignore[attr-defined]
+    tails = []
+    for task in (first, resumed):
+        rng, act_rng = np.random.default_rng(seed + 2), np.random.default_rng(seed + 3)
+        tails.append(_episode(task, rng, act_rng))
+    if not _same(*tails):
+        _fail("a fresh task loaded with state_dict() did not continue exactly")
+    first.close()
+    resumed.close()
