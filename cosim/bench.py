@@ -41,9 +41,26 @@ def _grid64(steps: int) -> dict[str, Any]:
     }
 
 
-CASES = {
+def _full32_ideal(steps: int) -> dict[str, Any]:
+    """Many agents that all hear each other every step: D^2 receptions per step."""
+    return {
+        "name": "full32-ideal",
+        "steps": steps,
+        "network": {
+            "topology": {"kind": "full", "n_agents": 32},
+            "channel": {"kind": "ideal"},
+            "routing": {"kind": "none"},
+            "schedule": {"kind": "alternate", "tuples_per_batch": 33},
+        },
+        "traffic": {"policy_params": 986, "state_dim": 6, "action_dim": 2},
+    }
+
+
+# case: (scenario builder, steps, target agent-slots/s or None)
+CASES: dict[str, tuple[Any, int, float | None]] = {
     "paper-2agent-e4": (_paper_2agent, 1_000_000, 5.0e6),
     "grid8x8-flooding-e1": (_grid64, 2_000, 0.5e6),
+    "full32-ideal": (_full32_ideal, 400, None),
 }
 
 
@@ -86,6 +103,7 @@ def time_case(data: dict[str, Any], repeats: int = 3) -> dict[str, Any]:
         "agent_slots_per_s": round(agent_slots / best),
         "packets": net.sent_packets,
         "receptions": len(net.deliveries),
+        "receptions_per_s": round(len(net.deliveries) / best),
     }
 
 
@@ -96,10 +114,12 @@ def bench_network(quick: bool = False) -> list[dict[str, Any]]:
         n = steps // 10 if quick else steps
         line = time_case(make(n), repeats=1 if quick else 3)
         line["target_agent_slots_per_s"] = target
-        line["ratio_to_target"] = round(line["agent_slots_per_s"] / target, 3)
-        data = make(n)["network"]
+        line["ratio_to_target"] = (
+            round(line["agent_slots_per_s"] / target, 3) if target is not None else None
+        )
+        channel = make(n)["network"]["channel"]
         base_slots = max(1000, min(n, 400_000 // line["agents"]) // (10 if quick else 1))
-        base = per_slot_events_rate(line["agents"], data["channel"]["p"], base_slots)
+        base = per_slot_events_rate(line["agents"], channel.get("p", 1.0), base_slots)
         line["per_slot_events_agent_slots_per_s"] = round(base)
         line["ratio_to_per_slot_events"] = round(line["agent_slots_per_s"] / base, 2)
         lines.append(line)

@@ -11,7 +11,11 @@ def test_per_slot_baseline_counts_agent_slots() -> None:
 
 def test_bench_network_quick_lines() -> None:
     lines = bench_network(quick=True)
-    assert [line["case"] for line in lines] == ["paper-2agent-e4", "grid8x8-flooding-e1"]
+    assert [line["case"] for line in lines] == [
+        "paper-2agent-e4",
+        "grid8x8-flooding-e1",
+        "full32-ideal",
+    ]
     for line in lines:
         assert line["agent_slots_per_s"] > 0 and line["per_slot_events_agent_slots_per_s"] > 0
         want = line["agent_slots_per_s"] / line["per_slot_events_agent_slots_per_s"]
