@@ -107,8 +107,10 @@ class Node:
         # completes its step); slots of steps below ``count_floor`` are stale. Bytes (so
         # that a run of steps is counted with one ``translate``) while counts fit in one.
         size = horizon + 2 + _COUNT_SLACK if n > 2 else 0
-        small = n <= _BYTE_COUNTS_MAX
-        self.peer_count: bytearray | list[int] = bytearray(size) if small else [0] * size
+        self._byte_counts = n <= _BYTE_COUNTS_MAX
+        self.peer_count: bytearray | list[int] = (
+            bytearray(size) if self._byte_counts else [0] * size
+        )
         self.count_floor = 0
         self.global_max = -1
         self.n_complete = 0
@@ -495,12 +497,14 @@ class Node:
             self._zero_slots(self.count_floor, lo)
             self.count_floor = lo
         need = self.n - 1
-        small = isinstance(cnt, bytearray)
+        small = self._byte_counts
         done: list[Run] = []
         for a, b in new:
             i = a % size
             while a < b:  # at most two pieces: the ring may wrap
-                j = min(size, i + b - a)
+                j = i + b - a
+                if j > size:
+                    j = size
                 seg: Any = cnt[i:j].translate(_PLUS_ONE) if small else [c + 1 for c in cnt[i:j]]
                 cnt[i:j] = seg
                 if need in seg:
