@@ -1,4 +1,4 @@
-"""Command line: ``cosim run | validate | bench | sweep | report``.
+"""Command line: ``cosim run | validate | check | bench | sweep | report``.
 
 User mistakes (bad scenario fields, missing files, a directory that is not a run) print
 one line ``error: <field>: <problem>`` and exit with code 2, without a traceback.
@@ -34,6 +34,39 @@ def cmd_validate(args: argparse.Namespace) -> int:
     sc = _scenario(args)
     sys.stdout.write(dump_scenario(sc))
     return 0
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    """Import plugin modules and run the conformance check of every kind they add."""
+    import learners
+    from channels.config import ChannelConfig
+    from channels.conformance import check_channel
+    from cosim.scenario import import_plugins
+    from cosim.tasks import TaskConfig
+    from cosim.tasks.conformance import check_task
+    from learners.conformance import check_learners
+
+    registries = {
+        "task": (TaskConfig.registry, check_task),
+        "learner": (learners.LearnerConfig.registry, check_learners),
+        "channel": (ChannelConfig.registry, check_channel),
+    }
+    before = {what: set(reg) for what, (reg, _) in registries.items()}
+    import_plugins(list(args.modules))
+    failed, found = 0, 0
+    for what, (reg, check) in registries.items():
+        for kind in sorted(set(reg) - before[what]):
+            found += 1
+            try:
+                check(reg[kind]())  # type: ignore[operator]
+            except Exception as exc:
+                failed += 1
+                print(f"FAIL {what} {kind}: {type(exc).__name__}: {exc}")
+            else:
+                print(f"ok   {what} {kind}")
+    if not found:
+        raise ConfigError("modules", "they register no task, learner or channel kind")
+    return 1 if failed else 0
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -117,6 +150,12 @@ def parser() -> argparse.ArgumentParser:
     sp = sub.add_parser("validate", help="check a scenario and print the resolved config")
     scenario_args(sp)
     sp.set_defaults(func=cmd_validate)
+
+    sp = sub.add_parser(
+        "check", help="run the conformance checks of the kinds that plugin modules add"
+    )
+    sp.add_argument("modules", nargs="+", help="plugin modules (the working directory first)")
+    sp.set_defaults(func=cmd_check)
 
     sp = sub.add_parser("bench", help="print speed figures as JSON lines")
     sp.add_argument("what", choices=("network", "train"))

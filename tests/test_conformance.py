@@ -361,3 +361,23 @@ def test_a_plugin_kind_without_implementation_fails_validation(
     lines = run.stderr.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in run.stderr, run.stderr
     assert lines[0].startswith("error: " + field), lines[0]
+
+
+def test_cosim_check_runs_the_checks_of_a_plugins_kinds(tmp_path: Path) -> None:
+    (tmp_path / "my_kinds.py").write_text(PLUGIN)
+    broken = PLUGIN.replace("self.t >= self.spec.horizon", "False").replace("my_kinds", "bad")
+    (tmp_path / "bad_kinds.py").write_text(broken)
+    good = subprocess.run(
+        [*_cosim(), "check", "my_kinds"], cwd=tmp_path, capture_output=True, text=True
+    )
+    assert good.returncode == 0, good.stdout + good.stderr
+    assert good.stdout.splitlines() == ["ok   task drift", "ok   channel every_other"]
+    bad = subprocess.run(
+        [*_cosim(), "check", "bad_kinds"], cwd=tmp_path, capture_output=True, text=True
+    )
+    assert bad.returncode == 1
+    assert bad.stdout.splitlines()[0].startswith("FAIL task drift: AssertionError: task conf")
+    none = subprocess.run(
+        [*_cosim(), "check", "json"], cwd=tmp_path, capture_output=True, text=True
+    )
+    assert none.returncode == 2 and none.stderr.startswith("error: modules: they register no")
