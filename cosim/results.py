@@ -18,7 +18,8 @@ Example::
     run.config["network"]["channel"], run.summary["wall_s"], run.epochs().tail()
 
 A run directory holds ``config.yaml``, ``summary.json`` (written last: its completion mark),
-``deliveries.parquet``, ``aoi.parquet`` and, for learning runs, ``epochs.parquet``. A sweep
+``deliveries.parquet``, ``aoi.parquet`` and, for learning runs, ``epochs.parquet`` and
+``learners.pt`` (``Run.learners()`` loads it). A sweep
 directory holds ``sweep.json`` and one run directory per run id.
 """
 
@@ -90,6 +91,30 @@ class Run:
         """Per series (receiver, origin, kind): time-average, mean peak, p99 and max age."""
         cols = ["receiver", "origin", "kind", "mean", "peak_mean", "p99", "max"]
         return pd.DataFrame(self.summary.get("aoi", []), columns=cols)
+
+    def learners(self) -> Any:
+        """The trained learners of a learning run (``learners.pt``), ready to ``act``.
+
+        Built from the run's config and its task's sizes, then loaded with the final
+        state (networks, copies, optimisers, replay, random streams).
+        """
+        path = self.path / "learners.pt"
+        if not path.is_file():
+            what = "a network-only run" if not self.has_epochs else "written before learners.pt"
+            raise ConfigError(str(self.path), f"has no learners.pt ({what})")
+        import torch
+
+        from cosim.scenario import scenario_from_dict
+        from cosim.tasks import build_task
+        from learners import build_learners
+
+        sc = scenario_from_dict(self.config)
+        task = build_task(sc.task)
+        spec = task.spec
+        task.close()
+        ln = build_learners(sc.learner, spec.obs_dims, spec.act_dims, 0)
+        ln.load_state_dict(torch.load(path, weights_only=True))
+        return ln
 
     def availability(self) -> list[float]:
         """Fraction of steps whose global tuple is complete, per agent."""

@@ -172,3 +172,41 @@ def test_not_a_run_or_sweep(tmp_path: Path, make: str) -> None:
     assert (
         "not found" if make == "missing" else "is not a run or sweep directory"
     ) in err.value.problem
+
+
+def test_trained_learners_load_back(tmp_path: Path) -> None:
+    import torch
+
+    from cosim.runner import run_to_dir
+    from cosim.scenario import scenario_from_dict
+
+    data = {
+        "name": "t",
+        "steps": 150,
+        "network": {"topology": {"kind": "full", "n_agents": 2}, "channel": {"kind": "ideal"}},
+        "task": {"kind": "spread"},
+        "learner": {
+            "kind": "3dpg",
+            "critic": {"hidden": [16, 8]},
+            "batch_size": 8,
+            "learning_starts": 16,
+            "replay_capacity": 100,
+        },
+        "train": {"eval_every": 0, "eval_episodes": 1},
+    }
+    run_to_dir(scenario_from_dict(data), tmp_path / "t", progress=False)
+    ln = load_run(tmp_path / "t").learners()
+    state = torch.load(tmp_path / "t" / "learners.pt", weights_only=True)
+    for i in range(2):
+        want = state["actors"][0, i, i, ln.real_index[i]].numpy()
+        assert np.array_equal(ln.policy_params(i), want)
+    # the ideal channel stores one tuple per agent per step: training from the 16th step on
+    assert list(ln.actor_opt.steps) == [150 - 16 + 1] * 2
+    acts = ln.act([np.zeros(6, np.float32)] * 2, explore=False)
+    assert [a.shape for a in acts] == [(2,), (2,)]
+
+
+def test_network_only_run_has_no_learners(sweep_dir: Path) -> None:
+    with pytest.raises(ConfigError, match=r"has no learners.pt \(a network-only run\)"):
+        load_run(sweep_dir / "net,p=0.05/seed_0").learners()
+    assert load_run(sweep_dir / "random/seed_0").learners().n_agents == 2
