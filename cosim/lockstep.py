@@ -55,9 +55,11 @@ class TupleStore:
 
     def __init__(self, obs_dims: tuple[int, ...], act_dims: tuple[int, ...], horizon: int) -> None:
         self.h = horizon
-        self.s = [np.zeros((horizon, d), np.float32) for d in obs_dims]
-        self.a = [np.zeros((horizon, d), np.float32) for d in act_dims]
-        self.s2 = [np.zeros((horizon, d), np.float32) for d in obs_dims]
+        # rows of the global state / joint action (agents concatenated in order), so a
+        # receiver's batch is one gather per field however many agents there are
+        self.s = np.zeros((horizon, sum(obs_dims)), np.float32)
+        self.a = np.zeros((horizon, sum(act_dims)), np.float32)
+        self.s2 = np.zeros((horizon, sum(obs_dims)), np.float32)
         self.r = np.zeros((horizon, len(obs_dims)), np.float32)
 
     def put(
@@ -69,18 +71,14 @@ class TupleStore:
         r: np.ndarray,
     ) -> None:
         k = step % self.h
-        for i in range(len(s)):
-            self.s[i][k] = s[i]
-            self.a[i][k] = a[i]
-            self.s2[i][k] = s2[i]
+        self.s[k] = np.concatenate(s)
+        self.a[k] = np.concatenate(a)
+        self.s2[k] = np.concatenate(s2)
         self.r[k] = r
 
     def global_batch(self, receiver: int, runs: list[Run]) -> tuple[np.ndarray, ...]:
         steps = np.concatenate([np.arange(a, b) for a, b in runs]) % self.h
-        s = np.concatenate([x[steps] for x in self.s], axis=1)
-        a = np.concatenate([x[steps] for x in self.a], axis=1)
-        s2 = np.concatenate([x[steps] for x in self.s2], axis=1)
-        return s, a, self.r[steps, receiver].copy(), s2
+        return self.s[steps], self.a[steps], self.r[steps, receiver].copy(), self.s2[steps]
 
 
 @dataclass
@@ -300,11 +298,8 @@ def save_checkpoint(ls: Lockstep, path: Path) -> None:
         "log_parts": ls.log_parts.files,
     }
     tensors = {f"net/{k}": torch.from_numpy(np.ascontiguousarray(v)) for k, v in arrays.items()}
-    store = ls.store
-    for name in ("s", "a", "s2"):
-        for i, arr in enumerate(getattr(store, name)):
-            tensors[f"store/{name}/{i}"] = torch.from_numpy(arr.copy())
-    tensors["store/r"] = torch.from_numpy(store.r.copy())
+    for name in ("s", "a", "s2", "r"):
+        tensors[f"store/{name}"] = torch.from_numpy(getattr(ls.store, name).copy())
     tensors["copies"] = torch.from_numpy(ls.copies.copy())
     blob = {"meta": json.dumps(meta), "tensors": tensors, "learners": ls.learners.state_dict()}
     tmp = path.with_name(f".{path.name}.tmp")
@@ -334,8 +329,11 @@ def load_checkpoint(sc: Scenario, path: Path) -> Lockstep:
     # checkpoint then writes them all as its first part
     load_network_state(ls.net, meta["network"], arrays)
     for name in ("s", "a", "s2"):
-        for i, arr in enumerate(getattr(ls.store, name)):
-            arr[...] = tensors[f"store/{name}/{i}"].numpy()
+        if f"store/{name}" in tensors:
+            getattr(ls.store, name)[...] = tensors[f"store/{name}"].numpy()
+        else:  # an earlier version kept one array per agent
+            per_agent = [tensors[f"store/{name}/{i}"].numpy() for i in range(ls.spec.n_agents)]
+            getattr(ls.store, name)[...] = np.concatenate(per_agent, axis=1)
     ls.store.r[...] = tensors["store/r"].numpy()
     ls.copies[...] = tensors["copies"].numpy()
     ls.learners.load_state_dict(blob["learners"])

@@ -302,30 +302,42 @@ class ActorCriticLearners(Learners):
         """All copies that arrived in one step, written with one indexed copy per origin.
 
         With many agents a step can deliver D*(D-1) versions (the ideal channel does), and
-        a write each would cost more than the training step. For a (receiver, origin) pair
-        listed twice the later entry wins, as with single calls. Everything is checked
-        before anything is written, so a bad entry leaves every copy as it was.
+        a write each would cost more than the training step; so the checks, too, run once
+        per origin rather than per entry. For a (receiver, origin) pair listed twice the
+        later entry wins, as with single calls. Everything is checked before anything is
+        written, so a bad entry leaves every copy as it was.
         """
-        latest: dict[tuple[int, int], np.ndarray] = {}
+        d = self.n_agents
+        latest: dict[tuple[int, int], Any] = {}
         for receiver, origin, params in updates:
-            receiver = self._check_agent("receiver", receiver)
-            origin = self._check_agent("origin", origin)
-            if receiver == origin:
-                raise ValueError("origin: an agent's own policy is trained, not set from a peer")
-            vec = np.asarray(params, dtype=np.float32).reshape(-1)
-            n = self.n_policy_params(origin)
-            if vec.shape[0] != n:
-                raise ValueError(
-                    f"params: expected {n} numbers for agent {origin}, got {vec.shape[0]}"
-                )
-            if not np.isfinite(vec).all():
-                raise ValueError("params: contains non-finite values")
-            latest[(receiver, origin)] = vec
+            latest[(receiver, origin)] = params
         by_origin: dict[int, list[int]] = {}
         for receiver, origin in latest:
             by_origin.setdefault(origin, []).append(receiver)
+        blocks = []
         for origin, receivers in by_origin.items():
-            block = np.stack([latest[(r, origin)] for r in receivers])
+            origin = self._check_agent("origin", origin)
+            for receiver in receivers:
+                if not 0 <= receiver < d:
+                    self._check_agent("receiver", receiver)
+                if receiver == origin:
+                    raise ValueError(
+                        "origin: an agent's own policy is trained, not set from a peer"
+                    )
+            n = self.n_policy_params(origin)
+            vecs = [
+                np.asarray(latest[(r, origin)], dtype=np.float32).reshape(-1) for r in receivers
+            ]
+            for vec in vecs:
+                if vec.shape[0] != n:
+                    raise ValueError(
+                        f"params: expected {n} numbers for agent {origin}, got {vec.shape[0]}"
+                    )
+            block = np.stack(vecs)
+            if not np.isfinite(block).all():
+                raise ValueError("params: contains non-finite values")
+            blocks.append((origin, [int(r) for r in receivers], block))
+        for origin, receivers, block in blocks:
             if self._host and self._unpadded[origin]:  # whole rows: one copy per receiver
                 self.actors.numpy()[0, receivers, origin, :] = block
             elif self._host:  # numpy's fancy assignment beats torch's index_put on the CPU

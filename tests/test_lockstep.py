@@ -151,7 +151,8 @@ LEARN_CKPT = {"eval_every": 2, "eval_episodes": 1, "checkpoint_every": 3}
 
 
 def test_resume_from_a_checkpoint_of_an_earlier_version(tmp_path: Path) -> None:
-    """Before log parts, a learning checkpoint held the whole logs itself."""
+    """Earlier versions kept the whole logs in a learning checkpoint, and each agent's
+    tuple history as a separate array."""
     import torch
 
     sc = scenario(
@@ -171,6 +172,10 @@ def test_resume_from_a_checkpoint_of_an_earlier_version(tmp_path: Path) -> None:
         blob["tensors"][f"net/{key}"] = torch.from_numpy(np.concatenate(chunks))
     for name in meta.pop("log_parts"):
         (cut / name).unlink()
+    for name, width in (("s", 6), ("a", 2), ("s2", 6)):  # and one tuple array per agent
+        whole = blob["tensors"].pop(f"store/{name}")
+        for i in range(2):
+            blob["tensors"][f"store/{name}/{i}"] = whole[:, i * width : (i + 1) * width].clone()
     blob["meta"] = json.dumps(meta)
     torch.save(blob, ckpt)
     run_learning(sc, cut, resume=True, progress=False)
