@@ -325,17 +325,23 @@ class ActorCriticLearners(Learners):
                         "origin: an agent's own policy is trained, not set from a peer"
                     )
             n = self.n_policy_params(origin)
-            vecs = [
-                np.asarray(latest[(r, origin)], dtype=np.float32).reshape(-1) for r in receivers
-            ]
-            for vec in vecs:
+            # receivers of one broadcast version share its snapshot: check each object once
+            payloads = [latest[(r, origin)] for r in receivers]
+            distinct = {id(p): p for p in payloads}
+            checked = {}
+            for key, p in distinct.items():
+                vec = np.asarray(p, dtype=np.float32).reshape(-1)
                 if vec.shape[0] != n:
                     raise ValueError(
                         f"params: expected {n} numbers for agent {origin}, got {vec.shape[0]}"
                     )
-            block = np.stack(vecs)
-            if not np.isfinite(block).all():
-                raise ValueError("params: contains non-finite values")
+                if not np.isfinite(vec).all():
+                    raise ValueError("params: contains non-finite values")
+                checked[key] = vec
+            if len(checked) == 1:  # one row, broadcast to every receiver
+                block = next(iter(checked.values()))[None, :]
+            else:
+                block = np.stack([checked[id(p)] for p in payloads])
             blocks.append((origin, [int(r) for r in receivers], block))
         for origin, receivers, block in blocks:
             if self._host and self._unpadded[origin]:  # whole rows: one copy per receiver

@@ -115,6 +115,23 @@ def test_batched_copies_equal_single_calls_in_order(
         assert torch.equal(one.actors, many.actors)
 
 
+@pytest.mark.parametrize("sizes", [([3, 3, 3, 3], [2, 2, 2, 2]), ([2, 4, 3, 3], [1, 3, 2, 2])])
+def test_one_shared_version_reaches_every_receiver(sizes: tuple[list[int], list[int]]) -> None:
+    """A broadcast version (one object for all receivers) is written as one row."""
+    obs, act = sizes
+    shared = build_learners(tiny("3dpg"), obs, act, seed=5)
+    copies = build_learners(tiny("3dpg"), obs, act, seed=5)
+    v = np.random.default_rng(1).normal(size=shared.n_policy_params(2)).astype(np.float32)
+    shared.set_peer_policies([(r, 2, v) for r in (0, 1, 3)])
+    copies.set_peer_policies([(r, 2, v.copy()) for r in (0, 1, 3)])
+    assert torch.equal(shared.actors, copies.actors)
+    assert all(np.array_equal(shared.peer_policy(r, 2), v) for r in (0, 1, 3))
+    bad = np.full_like(v, np.inf)
+    with pytest.raises(ValueError, match=r"^params: contains non-finite"):
+        shared.set_peer_policies([(0, 2, v), (1, 2, bad), (3, 2, bad)])
+    assert np.array_equal(shared.peer_policy(1, 2), v)
+
+
 def test_batched_copies_reject_bad_input() -> None:
     ln = build_learners(tiny("3dpg"), [2, 4], [1, 3], seed=2)
     good = ln.policy_params(0)
