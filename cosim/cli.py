@@ -52,7 +52,7 @@ def cmd_check(args: argparse.Namespace) -> int:
         "channel": (ChannelConfig.registry, check_channel),
     }
     before = {what: set(reg) for what, (reg, _) in registries.items()}
-    import_plugins(list(args.modules))
+    import_plugins(list(args.modules), "modules")
     failed, found = 0, 0
     for what, (reg, check) in registries.items():
         for kind in sorted(set(reg) - before[what]):

@@ -136,12 +136,13 @@ def _build_sweep(data: Any) -> Any:
     return build(SweepConfig, data, "sweep")
 
 
-def import_plugins(names: Any) -> None:
-    """Import each plugin module (by name, the working directory searched first)."""
+def import_plugins(names: Any, field: str = "plugins") -> None:
+    """Import each plugin module (by name, the working directory searched first);
+    ``field`` names them in errors."""
     if names is None:
         return
     if not isinstance(names, list | tuple) or not all(isinstance(n, str) for n in names):
-        raise ConfigError("plugins", f"expected a list of module names, got {names!r}")
+        raise ConfigError(field, f"expected a list of module names, got {names!r}")
     here = os.getcwd()
     if here not in sys.path:  # kept there: a plugin may import its helpers later on
         sys.path.insert(0, here)
@@ -150,7 +151,7 @@ def import_plugins(names: Any) -> None:
             importlib.import_module(name)
         except Exception as exc:  # the plugin's own error, reported as the user's
             raise ConfigError(
-                f"plugins[{k}]", f"cannot import {name!r}: {type(exc).__name__}: {exc}"
+                f"{field}[{k}]", f"cannot import {name!r}: {type(exc).__name__}: {exc}"
             ) from None
 
 

@@ -381,3 +381,8 @@ def test_cosim_check_runs_the_checks_of_a_plugins_kinds(tmp_path: Path) -> None:
         [*_cosim(), "check", "json"], cwd=tmp_path, capture_output=True, text=True
     )
     assert none.returncode == 2 and none.stderr.startswith("error: modules: they register no")
+    missing = subprocess.run(
+        [*_cosim(), "check", "no_such_module"], cwd=tmp_path, capture_output=True, text=True
+    )
+    assert missing.returncode == 2
+    assert missing.stderr.startswith("error: modules[0]: cannot import 'no_such_module'")
