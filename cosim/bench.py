@@ -126,7 +126,7 @@ def bench_network(quick: bool = False) -> list[dict[str, Any]]:
     return lines
 
 
-def bench_train(steps: int = 200) -> dict[str, Any]:
+def bench_train(steps: int = 200, agents: int = 2) -> dict[str, Any]:
     from learners.bench import train_bench
 
-    return train_bench(steps=steps)
+    return train_bench(steps=steps, n_agents=agents)

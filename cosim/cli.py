@@ -93,7 +93,9 @@ def cmd_bench(args: argparse.Namespace) -> int:
         return 0
     from cosim.bench import bench_train
 
-    print(json.dumps(bench_train(steps=args.steps)), flush=True)
+    if args.agents < 1:
+        raise ConfigError("--agents", f"must be >= 1, got {args.agents}")
+    print(json.dumps(bench_train(steps=args.steps, agents=args.agents)), flush=True)
     return 0
 
 
@@ -161,6 +163,9 @@ def parser() -> argparse.ArgumentParser:
     sp.add_argument("what", choices=("network", "train"))
     sp.add_argument("--quick", action="store_true", help="shorter network cases")
     sp.add_argument("--steps", type=int, default=200, help="timed training steps")
+    sp.add_argument(
+        "--agents", type=int, default=2, help="agents of the training step (paper: 2)"
+    )
     sp.set_defaults(func=cmd_bench)
 
     sp = sub.add_parser("sweep", help="run every combination of a scenario's sweep grid and seeds")

@@ -170,3 +170,7 @@ def test_run_user_error_leaves_no_output(
     assert_user_error(proc, prefix)
     assert not out.exists()
     assert not (tmp_path / "runs").exists()
+
+
+def test_bench_train_refuses_zero_agents(tmp_path: Path) -> None:
+    assert_user_error(cosim("bench", "train", "--agents", "0", cwd=tmp_path), "--agents: must be")
