@@ -163,9 +163,7 @@ def parser() -> argparse.ArgumentParser:
     sp.add_argument("what", choices=("network", "train"))
     sp.add_argument("--quick", action="store_true", help="shorter network cases")
     sp.add_argument("--steps", type=int, default=200, help="timed training steps")
-    sp.add_argument(
-        "--agents", type=int, default=2, help="agents of the training step (paper: 2)"
-    )
+    sp.add_argument("--agents", type=int, default=2, help="agents of the training step (paper: 2)")
     sp.set_defaults(func=cmd_bench)
 
     sp = sub.add_parser("sweep", help="run every combination of a scenario's sweep grid and seeds")
