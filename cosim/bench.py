@@ -13,47 +13,37 @@ from cosim.netrun import build_traffic_network
 from cosim.scenario import scenario_from_dict
 
 
-def _paper_2agent(steps: int) -> dict[str, Any]:
-    return {
-        "name": "paper-2agent-e4",
-        "steps": steps,
-        "network": {
-            "topology": {"kind": "full", "n_agents": 2},
-            "channel": {"kind": "bernoulli", "p": math.exp(-4), "bits_per_slot": 15000},
-            "routing": {"kind": "flooding"},
-            "schedule": {"kind": "alternate", "tuples_per_batch": 33},
-        },
-        "traffic": {"policy_params": 986, "state_dim": 6, "action_dim": 2},
-    }
+def _case(name: str, topology: dict[str, Any], channel: dict[str, Any], routing: str) -> Any:
+    """A network-only benchmark scenario with the paper's schedule and message sizes."""
+
+    def make(steps: int) -> dict[str, Any]:
+        return {
+            "name": name,
+            "steps": steps,
+            "network": {
+                "topology": topology,
+                "channel": channel,
+                "routing": {"kind": routing},
+                "schedule": {"kind": "alternate", "tuples_per_batch": 33},
+            },
+            "traffic": {"policy_params": 986, "state_dim": 6, "action_dim": 2},
+        }
+
+    return make
 
 
-def _grid64(steps: int) -> dict[str, Any]:
-    return {
-        "name": "grid8x8-flooding-e1",
-        "steps": steps,
-        "network": {
-            "topology": {"kind": "grid", "n_agents": 64, "rows": 8, "cols": 8},
-            "channel": {"kind": "bernoulli", "p": math.exp(-1), "bits_per_slot": 15000},
-            "routing": {"kind": "flooding"},
-            "schedule": {"kind": "alternate", "tuples_per_batch": 33},
-        },
-        "traffic": {"policy_params": 986, "state_dim": 6, "action_dim": 2},
-    }
-
-
-def _full32_ideal(steps: int) -> dict[str, Any]:
-    """Many agents that all hear each other every step: D^2 receptions per step."""
-    return {
-        "name": "full32-ideal",
-        "steps": steps,
-        "network": {
-            "topology": {"kind": "full", "n_agents": 32},
-            "channel": {"kind": "ideal"},
-            "routing": {"kind": "none"},
-            "schedule": {"kind": "alternate", "tuples_per_batch": 33},
-        },
-        "traffic": {"policy_params": 986, "state_dim": 6, "action_dim": 2},
-    }
+_BERN = {"kind": "bernoulli", "bits_per_slot": 15000}
+_paper_2agent = _case(
+    "paper-2agent-e4", {"kind": "full", "n_agents": 2}, {**_BERN, "p": math.exp(-4)}, "flooding"
+)
+_grid64 = _case(
+    "grid8x8-flooding-e1",
+    {"kind": "grid", "n_agents": 64, "rows": 8, "cols": 8},
+    {**_BERN, "p": math.exp(-1)},
+    "flooding",
+)
+# many agents that all hear each other every step: D^2 receptions per step
+_full32_ideal = _case("full32-ideal", {"kind": "full", "n_agents": 32}, {"kind": "ideal"}, "none")
 
 
 # case: (scenario builder, steps, target agent-slots/s or None)
