@@ -285,6 +285,14 @@ class NetworkConfig:
     record_deliveries: bool = field(
         default=True, metadata=_doc("keep one record per received packet")
     )
+    engine: str = field(
+        default="auto",
+        metadata=_doc(
+            "slot engine of network-only runs: compiled (numba), simpy, or auto (compiled "
+            "where it can run the scenario)",
+            choices=("auto", "compiled", "simpy"),
+        ),
+    )
 
     def __post_init__(self) -> None:
         n = self.topology.n_agents

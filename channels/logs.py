@@ -43,6 +43,16 @@ class RowLog:
         self._n_blocked += n
         self.rows.clear()
 
+    def extend(self, block: np.ndarray) -> None:
+        """Append records given as an ``[n, len(COLUMNS)]`` array (copied)."""
+        if not len(block):
+            return
+        self.compact()
+        block = np.array(block, dtype=np.int64).reshape(-1, len(self.COLUMNS))
+        block.flags.writeable = False
+        self._blocks.append(block)
+        self._n_blocked += len(block)
+
     def array(self, start: int = 0) -> np.ndarray:
         """Records ``start`` onwards as one ``[n, len(COLUMNS)]`` int64 array (read-only: it
         may be a view of the log's own storage)."""

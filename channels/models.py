@@ -47,8 +47,12 @@ class GapSampler:
             return NEVER
         if self.p >= 1.0:
             return 1
-        self.buf = self.rng.geometric(self.p, _BLOCK)[::-1].tolist()
+        self.buf = self.block().tolist()
         return self.buf.pop()
+
+    def block(self) -> np.ndarray:
+        """The next block of gaps, last one first (``next`` pops from the end)."""
+        return self.rng.geometric(self.p, _BLOCK)[::-1]
 
     def to_state(self) -> list[int]:
         return list(self.buf)

@@ -91,8 +91,20 @@ def relay_sources(nbrs: Sequence[Sequence[int]], prune: bool) -> list[frozenset[
     return out
 
 
+def horizon_steps(cfg: NetworkConfig, end_slot: int = NEVER) -> int:
+    """Steps back from the current one within which tuples still count as arriving: what
+    the tuple queue and the relays can still deliver, plus the propagation delay."""
+    k = cfg.slots_per_step
+    horizon = max(cfg.schedule.tuple_queue, cfg.routing.relay_max_age) + cfg.delay_slots // k + 2
+    if end_slot != NEVER:  # a horizon longer than the run changes nothing; what it sizes
+        horizon = min(horizon, end_slot // k + 2)  # (arrival counts) stays bounded
+    return horizon
+
+
 class Network:
     """All nodes of one run, driven by a shared ``simpy.Environment``."""
+
+    engine = "simpy"
 
     def __init__(
         self,
@@ -125,11 +137,7 @@ class Network:
             tuple(tuple(r for r in range(n) if r != s) for s in range(n)) if ideal else topo
         )
         relay_from = relay_sources(self.nbrs, cfg.routing.prune)
-        horizon = (
-            max(cfg.schedule.tuple_queue, cfg.routing.relay_max_age) + cfg.delay_slots // self.k + 2
-        )
-        if end_slot != NEVER:  # a horizon longer than the run changes nothing; what it sizes
-            horizon = min(horizon, end_slot // self.k + 2)  # (arrival counts) stays bounded
+        horizon = horizon_steps(cfg, end_slot)
         self.aoi = AoiLog()
         self.deliveries = DeliveryLog()
         src = list(sources) if sources is not None else [True] * n

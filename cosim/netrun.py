@@ -45,6 +45,17 @@ def build_traffic_network(sc: Scenario, start_slot: int = 0) -> Network:
         chosen = set(traffic.sources)
         sources = [i in chosen for i in range(sc.n_agents)]
     try:
+        if _use_compiled(sc, traffic):
+            from channels.compiled import CompiledNetwork
+
+            return CompiledNetwork(  # type: ignore[return-value]
+                sc.network,
+                traffic_sizes(sc, traffic),
+                rng=np.random.default_rng(seeds(sc.seed)["network"]),
+                sources=sources,
+                replay_capacity=sc.aoi.replay_window,
+                end_slot=sc.slots,
+            )
         return Network(
             sc.network,
             traffic_sizes(sc, traffic),
@@ -57,6 +68,21 @@ def build_traffic_network(sc: Scenario, start_slot: int = 0) -> Network:
     except ValueError as exc:
         field, _, problem = str(exc).partition(": ")
         raise ConfigError(f"network.{field}", problem) from None
+
+
+def _use_compiled(sc: Scenario, traffic: TrafficConfig) -> bool:
+    """``network.engine``: compiled where it can run the scenario (``auto``), or as asked."""
+    engine = sc.network.engine
+    if engine == "simpy":
+        return False
+    from channels.compiled import unsupported
+
+    reason = unsupported(sc.network, traffic_sizes(sc, traffic), sc.slots)
+    if reason is None:
+        return True
+    if engine == "compiled":
+        raise ConfigError("network.engine", f"the compiled engine cannot run {reason}")
+    return False
 
 
 @dataclass

@@ -191,6 +191,7 @@ def scenario_from_dict(data: Any) -> Scenario:
                 )
     _check_network(base.network, traffic)
     _check_implemented(base.network, task, learner)
+    _check_engine(base, traffic)
     if task is not None:
         task_n = getattr(task, "n_agents", None)
         if task_n is not None and task_n != n:
@@ -220,6 +221,24 @@ def _check_network(net: NetworkConfig, traffic: TrafficConfig | None) -> None:
         except ValueError as exc:
             fld, _, problem = str(exc).partition(": ")
             raise ConfigError(f"network.{fld}", problem) from None
+
+
+def _check_engine(base: Scenario, traffic: TrafficConfig | None) -> None:
+    """``network.engine: compiled`` only where the compiled engine can run the scenario."""
+    if base.network.engine != "compiled":
+        return
+    if traffic is None:
+        raise ConfigError(
+            "network.engine",
+            "the compiled engine runs network-only scenarios (a traffic section); "
+            "learning runs use the simpy engine",
+        )
+    from channels.compiled import unsupported
+    from cosim.netrun import traffic_sizes
+
+    reason = unsupported(base.network, traffic_sizes(base, traffic), base.slots)
+    if reason is not None:
+        raise ConfigError("network.engine", f"the compiled engine cannot run {reason}")
 
 
 def _check_implemented(net: NetworkConfig, task: Any, learner: Any) -> None:

@@ -37,7 +37,7 @@ def scenario(network: dict[str, Any], steps: int = 400, **traffic: Any) -> Scena
             "name": "fast",
             "seed": 11,
             "steps": steps,
-            "network": network,
+            "network": {"engine": "simpy", **network},  # this engine's own fast paths
             "traffic": {"policy_params": 986, "state_dim": 6, "action_dim": 2, **traffic},
             "aoi": {"replay_window": 60},
         }

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import numpy as np
@@ -158,6 +159,7 @@ def test_memory_stays_bounded_on_a_long_run() -> None:
             "aoi": {"replay_window": window},
         }
     )
+    sc = dataclasses.replace(sc, network=dataclasses.replace(sc.network, engine="simpy"))
     net = build_traffic_network(sc)
     net.run_slots(3000)
     early = footprint(net)

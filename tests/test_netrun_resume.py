@@ -9,6 +9,7 @@ from typing import Any
 import pandas as pd
 import pytest
 
+from channels.compiled import CompiledNetwork
 from channels.network import Network
 from cosim.configload import ConfigError
 from cosim.netrun import NET_CHECKPOINT
@@ -41,6 +42,20 @@ NETWORKS = {
         "channel": {"kind": "bernoulli", "p": 0.4, "bits_per_slot": 8000},
         "routing": {"kind": "flooding"},
     },
+    "grid-flooding-simpy": {
+        "topology": {"kind": "grid", "n_agents": 9},
+        "channel": {"kind": "bernoulli", "p": 0.4, "bits_per_slot": 8000},
+        "routing": {"kind": "flooding"},
+        "engine": "simpy",
+    },
+    "ideal-share-compiled": {  # the compiled engine, every slot an access
+        "topology": {"kind": "ring", "n_agents": 5},
+        "channel": {"kind": "ideal"},
+        "routing": {"kind": "flooding", "prune": False},
+        "schedule": {"kind": "share", "policy_share": 0.3, "tuple_queue": 50},
+        "slots_per_step": 2,
+        "engine": "compiled",
+    },
     "delay-and-slots": {  # deliveries still in flight at the checkpoint
         "topology": {"kind": "line", "n_agents": 4},
         "channel": {"kind": "bernoulli", "p": 0.5, "bits_per_slot": 8000},
@@ -61,15 +76,16 @@ class Crash(RuntimeError):
 
 
 def crash_after(monkeypatch: pytest.MonkeyPatch, slot: int) -> None:
-    """Make the run die once it is asked to go past ``slot``."""
-    original = Network.run_slots
+    """Make the run die once it is asked to go past ``slot`` (either engine)."""
+    for cls in (Network, CompiledNetwork):
+        original = cls.run_slots
 
-    def run_slots(self: Network, end_slot: int) -> None:
-        if end_slot > slot:
-            raise Crash
-        original(self, end_slot)
+        def run_slots(self: Any, end_slot: int, original: Any = original) -> None:
+            if end_slot > slot:
+                raise Crash
+            original(self, end_slot)
 
-    monkeypatch.setattr(Network, "run_slots", run_slots)
+        monkeypatch.setattr(cls, "run_slots", run_slots)
 
 
 def crashed_run(sc: Scenario, out: Path, slot: int) -> None:

@@ -89,6 +89,7 @@ def run_scripted(
             "channel": chan,
             "schedule": schedule or {"kind": "share", "policy_share": 1.0},
             "routing": {"kind": "flooding", "relay_share": 1.0},
+            "engine": "simpy",  # the script replaces the SimPy engine's channel model
             **network,
         },
         "traffic": {
