@@ -328,3 +328,26 @@ class CompiledNetwork:
         self.rng.bit_generator.state = st["rng"]
         self.aoi.load(arrays["aoi_rows"])
         self.deliveries.load(arrays["delivery_rows"])
+
+
+def warm_up() -> None:
+    """Load (or, the first time on a machine, compile and cache) the kernels, by running
+    a tiny network: timings and parallel workers then start from loaded code."""
+    global _warm
+    if _warm:
+        return
+    from channels.config import BernoulliChannelConfig, RoutingConfig, TopologyConfig
+    from channels.config import EncodingConfig
+
+    cfg = NetworkConfig(
+        topology=TopologyConfig(kind="line", n_agents=3),
+        channel=BernoulliChannelConfig(p=0.5, bits_per_slot=2000),
+        routing=RoutingConfig(kind="flooding"),
+    )
+    sizes = [ItemSizes(40, 5, EncodingConfig(), 2000.0) for _ in range(3)]
+    CompiledNetwork(cfg, sizes, rng=np.random.default_rng(0), end_slot=20).run_slots(20)
+    _warm = True
+
+
+_warm = False
+

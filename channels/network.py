@@ -183,15 +183,30 @@ class Network:
         )
         self._flush = self._broadcast_flusher() if broadcast else self._flush_general
         self.next_access = [self.channel.first_access(i) for i in range(n)]
+        # the order in which the first accesses are scheduled: among accesses of one slot,
+        # SimPy runs the earlier scheduled first, and that order decides which node draws
+        # the next block of gaps first; a loaded state restores it (``access_order``)
+        self.start_order = list(range(n))
+        self._access_events: dict[int, simpy.Event] = {}
         # the first accesses are scheduled when the kernel starts, after any state load
         self.env.timeout(0).callbacks.append(self._start_access)
 
     # ------------------------------------------------------------------ processes
     def _start_access(self, _event: simpy.Event) -> None:
         env = self.env
-        for i, t in enumerate(self.next_access):
+        for i in self.start_order:
+            t = self.next_access[i]
             if t < self.end_slot:
-                env.timeout(PHASES * t + SEND - env.now).callbacks.append(self._on_access(i))
+                ev = env.timeout(PHASES * t + SEND - env.now)
+                ev.callbacks.append(self._on_access(i))
+                self._access_events[i] = ev
+
+    def access_order(self) -> list[int]:
+        """The nodes in the order their pending accesses run (SimPy's event order; nodes
+        with none left last), to schedule them again in that order after a state load."""
+        eid = {id(ev): e for _, _, e, ev in self.env._queue}  # (time, priority, id, event)
+        pending = {i: eid[id(ev)] for i, ev in self._access_events.items() if id(ev) in eid}
+        return sorted(range(self.n), key=lambda i: (i not in pending, pending.get(i, 0), i))
 
     def _on_access(self, i: int) -> Callable[[simpy.Event], None]:
         """Node i's access opportunities, as the callback of one SimPy event per node that

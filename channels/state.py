@@ -120,6 +120,7 @@ def network_state(
     st = {
         "nodes": [node_state(n, pay) for n in net.nodes],
         "next_access": list(net.next_access),
+        "access_order": net.access_order(),
         "rng": net.rng.bit_generator.state,
         "channel": net.channel.to_state(),
         "due": [[slot, [[s, r, _pkt(p, pay)] for s, r, p in heard]] for slot, heard in net.due],
@@ -146,6 +147,7 @@ def load_network_state(net: Network, st: dict[str, Any], arrays: dict[str, np.nd
     for node, ns in zip(net.nodes, st["nodes"], strict=True):
         load_node_state(node, ns, arrays)
     net.next_access[:] = st["next_access"]
+    net.start_order = list(st.get("access_order", range(net.n)))  # older states: node order
     net.rng.bit_generator.state = st["rng"]
     net.channel.load_state(st["channel"])
     net.due.clear()

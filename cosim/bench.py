@@ -76,17 +76,25 @@ def per_slot_events_rate(n_agents: int, p: float, slots: int, seed: int = 0) -> 
     return n_agents * slots / (time.perf_counter() - t0)
 
 
-def time_case(data: dict[str, Any], repeats: int = 3) -> dict[str, Any]:
+def time_case(data: dict[str, Any], repeats: int = 3, engine: str = "auto") -> dict[str, Any]:
+    """Best of ``repeats`` runs of the scenario on ``engine`` (the kernels are loaded or
+    compiled before timing)."""
+    data = {**data, "network": {**data["network"], "engine": engine}}
     sc = scenario_from_dict(data)
     best = math.inf
     for _ in range(repeats):
         net = build_traffic_network(sc)
+        if getattr(net, "engine", "simpy") == "compiled":
+            from channels.compiled import warm_up
+
+            warm_up()
         t0 = time.perf_counter()
         net.run_slots(sc.slots)
         best = min(best, time.perf_counter() - t0)
     agent_slots = sc.slots * sc.n_agents
     return {
         "case": sc.name,
+        "engine": getattr(net, "engine", "simpy"),
         "agents": sc.n_agents,
         "slots": sc.slots,
         "wall_s": round(best, 4),
@@ -98,7 +106,9 @@ def time_case(data: dict[str, Any], repeats: int = 3) -> dict[str, Any]:
 
 
 def bench_network(quick: bool = False) -> list[dict[str, Any]]:
-    """One line per case, with the issue's target beside the measured figure."""
+    """One line per case, with the issue's target beside the measured figure and two
+    baselines measured in the same run: the SimPy engine on the same scenario, and the
+    textbook per-slot SimPy design doing no work at all."""
     lines = []
     for make, steps, target in CASES.values():
         n = steps // 10 if quick else steps
@@ -107,6 +117,16 @@ def bench_network(quick: bool = False) -> list[dict[str, Any]]:
         line["ratio_to_target"] = (
             round(line["agent_slots_per_s"] / target, 3) if target is not None else None
         )
+        if line["engine"] != "simpy":
+            simpy_line = time_case(make(n), repeats=1, engine="simpy")
+            if (simpy_line["packets"], simpy_line["receptions"]) != (
+                line["packets"],
+                line["receptions"],
+            ):
+                raise RuntimeError(f"{line['case']}: the engines disagree")
+            base = simpy_line["agent_slots_per_s"]
+            line["simpy_engine_agent_slots_per_s"] = base
+            line["ratio_to_simpy_engine"] = round(line["agent_slots_per_s"] / base, 2)
         channel = make(n)["network"]["channel"]
         base_slots = max(1000, min(n, 400_000 // line["agents"]) // (10 if quick else 1))
         base = per_slot_events_rate(line["agents"], channel.get("p", 1.0), base_slots)

@@ -493,6 +493,17 @@ def _record(
     result.failed.append((run_id, res["error"], bool(res["user"])))
 
 
+def _warm_kernels(todo: list[Any]) -> None:
+    """Compile (first time on a machine) or load the compiled engine's kernels here, once,
+    so that the local workers load them from the on-disk cache instead of each compiling."""
+    if not any(s.data.get("learner") is None for s in todo):
+        return
+    from channels.compiled import numba_missing, warm_up
+
+    if numba_missing() is None:
+        warm_up()
+
+
 def run_sweep(
     file: Path,
     out: Path,
@@ -530,6 +541,8 @@ def run_sweep(
     result = SweepResult(out, len(specs), len(done), 0)
     if not todo:
         return result
+    if backend == "local" and workers > 0:
+        _warm_kernels(todo)
     try:
         with (
             _executor(backend, workers, client, len(todo)) as (ex, one_thread),
