@@ -336,8 +336,12 @@ def warm_up() -> None:
     global _warm
     if _warm:
         return
-    from channels.config import BernoulliChannelConfig, RoutingConfig, TopologyConfig
-    from channels.config import EncodingConfig
+    from channels.config import (
+        BernoulliChannelConfig,
+        EncodingConfig,
+        RoutingConfig,
+        TopologyConfig,
+    )
 
     cfg = NetworkConfig(
         topology=TopologyConfig(kind="line", n_agents=3),
@@ -350,4 +354,3 @@ def warm_up() -> None:
 
 
 _warm = False
-
