@@ -285,6 +285,7 @@ def network_summary(sc: Scenario, res: RunResult) -> dict[str, Any]:
         "seed": sc.seed,
         "steps": res.steps,
         "slots": sc.slots,
+        "engine": net.engine,
         "wall_s": round(res.wall_s, 4),
         "agent_slots_per_s": agent_slots / res.wall_s if res.wall_s > 0 else None,
         "packets_sent": net.sent_packets,

@@ -21,3 +21,5 @@ def test_bench_network_quick_lines() -> None:
         want = line["agent_slots_per_s"] / line["per_slot_events_agent_slots_per_s"]
         assert abs(line["ratio_to_per_slot_events"] - want) <= 0.01 * want + 0.01
         assert line["receptions"] >= line["packets"] > 0
+        # the compiled engine runs every case, with the SimPy engine timed beside it
+        assert line["engine"] == "compiled" and line["simpy_engine_agent_slots_per_s"] > 0

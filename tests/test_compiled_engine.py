@@ -490,7 +490,8 @@ def test_a_resumed_compiled_run_equals_an_uninterrupted_one(name: str, tmp_path:
         pd.testing.assert_frame_equal(want, pd.read_parquet(tmp_path / "simpy" / f))
     strip = lambda s: {k: v for k, v in s.items() if k not in TIMING}  # noqa: E731
     assert strip(json.loads((cut / "summary.json").read_text())) == strip(full)
-    assert strip(full) == strip(plain)
+    assert (full["engine"], plain["engine"]) == ("compiled", "simpy")
+    assert strip(full) == {**strip(plain), "engine": "compiled"}
     assert not (cut / NET_CHECKPOINT).exists() and not list(cut.glob("checkpoint.log-*"))
 
 
