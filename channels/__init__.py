@@ -1,6 +1,7 @@
 """The simulated network: channel access, bit budgets, fragmentation, flooding, AoI.
 
-Pure Python + numpy + SimPy; never imports torch or the learners.
+Python + numpy + SimPy, and numba for the compiled engine of network-only runs
+(``channels.compiled``, imported only when used); never imports torch or the learners.
 """
 
 from channels.aoi import AOI_KINDS, AoiLog, ReplayWindow

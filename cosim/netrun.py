@@ -240,6 +240,10 @@ def run_traffic(
     else:
         net, done, wall_before, parts = build_traffic_network(sc), 0, 0.0, LogParts([])
     k = sc.network.slots_per_step
+    if net.engine == "compiled":  # load the kernels before the clock starts
+        from channels.compiled import warm_up
+
+        warm_up()
     t0 = time.perf_counter()
     with Progress(sc.steps, f"{sc.name}", enabled=progress) as bar:
         bar.update(done)
