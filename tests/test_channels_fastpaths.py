@@ -26,6 +26,7 @@ import channels.network
 from channels.aoi import ReplayWindow
 from channels.intervals import IntervalSet
 from channels.network import Network
+from channels.node import Node
 from channels.state import load_network_state, network_state
 from cosim.netrun import build_traffic_network
 from cosim.scenario import Scenario, scenario_from_dict
@@ -145,6 +146,38 @@ def test_a_checkpoint_mid_run_continues_exactly(order: str) -> None:
     resumed = build(sc, start_slot=half)
     load_network_state(resumed, json.loads(json.dumps(state)), arrays)
     resumed.run_slots(sc.slots)
+    assert outcome(resumed) == outcome(whole)
+
+
+def test_a_loaded_state_keeps_the_order_of_accesses_within_a_slot(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """SimPy runs the accesses of one slot in the order they were scheduled, and that order
+    decides which node draws the next block of gaps first; a loaded state must schedule
+    its nodes in the same order, not in node order."""
+    sc = scenario(
+        {"topology": {"kind": "grid", "n_agents": 16}, "channel": {**BERN, "p": 0.7}}, steps=400
+    )
+    seen: list[tuple[int, int]] = []
+    select = Node.select
+
+    def logged(self: Node, step: int, budget: float, payload: Any) -> Any:
+        seen.append((step, self.id))
+        return select(self, step, budget, payload)
+
+    monkeypatch.setattr(Node, "select", logged)
+    whole = build(sc)
+    whole.run_slots(sc.slots)
+    want, seen[:] = list(seen), []
+    half = sc.slots // 2
+    first = build(sc)
+    first.run_slots(half)
+    state, arrays = network_state(first)
+    assert state["access_order"] != sorted(state["access_order"])  # not node order here
+    resumed = build(sc, start_slot=half)
+    load_network_state(resumed, json.loads(json.dumps(state)), arrays)
+    resumed.run_slots(sc.slots)
+    assert seen == want
     assert outcome(resumed) == outcome(whole)
 
 
