@@ -340,9 +340,7 @@ def _take_own(i, k, newest, S, OQ):  # type: ignore[no-untyped-def]
         return lo, b
     a = OQ[i, head, 0]
     b = OQ[i, head, 1]
-    hi = a + k
-    if hi > b:
-        hi = b
+    hi = b if k >= b - a else a + k  # (k may be near 2**63: no a + k first)
     if hi == b:
         S[i, OQ_HEAD] = (head + 1) & Q
         S[i, OQ_LEN] -= 1
@@ -400,9 +398,9 @@ def _data_packet(i, step, room, limit, S, P, PB, OQ, C, CF, TB, HDR):  # type: i
     tb = TB[origin]
     k = limit
     if room != np.inf:
-        fit = int((room - HDR[i]) // tb)
+        fit = (room - HDR[i]) // tb  # compared as a float: it may not fit an int64
         if fit < k:
-            k = fit
+            k = int(fit)
     if k <= 0:
         return FULL, 0, 0, 0, 0, 0
     if relay:
@@ -760,13 +758,14 @@ def run(
     alog,
     alen,
     need,
+    tx,
 ):  # type: ignore[no-untyped-def]
     """Run the slots before ``t_end``; stop early, before a slot, when nodes that access
     in it need a new block of gaps (``NEED_GAPS``, the nodes in ``need`` in the order the
     SimPy engine would draw them) or a replay ring is nearly full (``GROW_REPLAY``).
 
     Returns (status, slot reached, delivery rows, their count, AoI rows, their count,
-    nodes in ``need``).
+    nodes in ``need``, the packet buffer ``tx``, grown where a slot needed more room).
     """
     n = C[C_N]
     k = C[C_K]
@@ -775,7 +774,6 @@ def run(
     gapmode = C[C_GAPMODE]
     W = RW.shape[1]
     acc = np.empty(n, np.int64)
-    tx = np.empty((64, TX_FIELDS), np.int64)
     senders = np.empty(n, np.int64)
     new_runs = np.empty((horizon + 2, 2), np.int64)
     done_runs = np.empty((horizon + 2, 2), np.int64)
@@ -785,7 +783,7 @@ def run(
             if S[i, NEXT] < t:
                 t = S[i, NEXT]
         if t >= t_end:
-            return DONE, t_end, dlog, dlen, alog, alen, 0
+            return DONE, t_end, dlog, dlen, alog, alen, 0, tx
         # the nodes with access in slot t, in the order of their SimPy events
         na = 0
         for i in range(n):
@@ -804,10 +802,10 @@ def run(
                     need[nneed] = acc[q]
                     nneed += 1
             if nneed > 0:
-                return NEED_GAPS, t, dlog, dlen, alog, alen, nneed
+                return NEED_GAPS, t, dlog, dlen, alog, alen, nneed, tx
         for i in range(n):
             if S[i, RW_LEN] + horizon + 2 > W:
-                return GROW_REPLAY, t, dlog, dlen, alog, alen, 0
+                return GROW_REPLAY, t, dlog, dlen, alog, alen, 0, tx
         step = t // k
         # SEND: each node chooses its packets, then draws the gap to its next access
         ntx = 0

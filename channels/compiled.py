@@ -35,6 +35,7 @@ from channels.topology import neighbours
 
 MAX_FRAGMENTS = 62  # fragments of one policy version tracked in an int64 bit mask
 MAX_STEPS = (1 << 31) - 1  # steps are kept as int32 in the rings
+MAX_COUNT = 1 << 62  # counts the kernels add to (int64)
 MAX_STATE_BYTES = 1 << 30  # beyond this the SimPy engine's sparse state is the better fit
 _ORDERS = ("freshest", "fifo", "newest_version", "round_robin")
 _LOG_ROWS = 1 << 14
@@ -57,7 +58,9 @@ def _state_bytes(n: int, ring: int, queue: int, replay: int) -> int:
     return 8 * ring * n * n + 8 * ring * n + 16 * n * queue + 40 * n * replay + 112 * n * n
 
 
-def unsupported(cfg: NetworkConfig, sizes: list[ItemSizes], end_slot: int) -> str | None:
+def unsupported(
+    cfg: NetworkConfig, sizes: list[ItemSizes], end_slot: int, replay_capacity: int = 0
+) -> str | None:
     """Why the compiled engine cannot run this network-only scenario (None: it can)."""
     model = model_for(cfg.channel)
     if model not in (BernoulliChannel, IdealChannel):
@@ -73,6 +76,16 @@ def unsupported(cfg: NetworkConfig, sizes: list[ItemSizes], end_slot: int) -> st
     most = max((len(s.fragment_bits()) for s in sizes), default=0)
     if most > MAX_FRAGMENTS:
         return f"policies of {most} fragments (at most {MAX_FRAGMENTS})"
+    sched = cfg.schedule
+    counts = {
+        "schedule.tuple_queue": sched.tuple_queue,
+        "schedule.tuples_per_batch": getattr(sched, "tuples_per_batch", 0),
+        "routing.relay_max_age": cfg.routing.relay_max_age,
+        "aoi.replay_window": replay_capacity,
+    }
+    for name, value in counts.items():
+        if value >= MAX_COUNT:
+            return f"{name} of 2**62 or more"
     if end_slot != NEVER and end_slot // cfg.slots_per_step >= MAX_STEPS:
         return f"runs of {MAX_STEPS} steps or more"
     n = cfg.topology.n_agents
@@ -128,7 +141,7 @@ class CompiledNetwork:
             raise ValueError(f"sizes: {len(sizes)} agents given, topology has {n}")
         for s in sizes:
             check_sizes(s)
-        reason = unsupported(cfg, sizes, end_slot)
+        reason = unsupported(cfg, sizes, end_slot, replay_capacity)
         if reason is not None:
             raise ValueError(f"engine: the compiled engine cannot run {reason}")
         self.K = K
@@ -245,6 +258,7 @@ class CompiledNetwork:
         self._dlog = np.empty((_LOG_ROWS, len(DeliveryLog.COLUMNS)), np.int64)
         self._alog = np.empty((_LOG_ROWS, len(AoiLog.COLUMNS)), np.int64)
         self._need = np.empty(n, np.int64)
+        self._tx = np.empty((64, K.TX_FIELDS), np.int64)  # a slot's packets; grows in run
 
     # ------------------------------------------------------------------ driving
     @property
@@ -257,14 +271,19 @@ class CompiledNetwork:
 
     def run_slots(self, end_slot: int) -> None:
         """Run up to the end of slot ``end_slot - 1``."""
+        if end_slot > self.end_slot:  # the horizon (and the ring lengths) assume the end
+            raise ValueError(
+                f"run_slots: slot {end_slot} is past the end this network was built for "
+                f"({self.end_slot})"
+            )
         K, st, c = self.K, self.state, self.const
         dlog, alog = self._dlog, self._alog
         while True:
-            status, _, dlog, dlen, alog, alen, nneed = K.run(
+            status, _, dlog, dlen, alog, alen, nneed, self._tx = K.run(
                 end_slot, c["C"], c["CF"], st["G"], st["S"], st["F"], st["P"], st["DH"],
                 st["PB"], st["PC"], st["OQ"], st["RW"], st["MD"], st["GB"], c["NB"],
                 c["DEG"], c["RF"], c["TB"], c["NF"], c["FB"], c["HDR"], c["SRC"],
-                c["HAS_T"], dlog, 0, alog, 0, self._need,
+                c["HAS_T"], dlog, 0, alog, 0, self._need, self._tx,
             )  # fmt: skip
             self.deliveries.extend(dlog[:dlen])
             self.aoi.extend(alog[:alen])

@@ -77,7 +77,7 @@ def _use_compiled(sc: Scenario, traffic: TrafficConfig) -> bool:
         return False
     from channels.compiled import unsupported
 
-    reason = unsupported(sc.network, traffic_sizes(sc, traffic), sc.slots)
+    reason = unsupported(sc.network, traffic_sizes(sc, traffic), sc.slots, sc.aoi.replay_window)
     if reason is None:
         return True
     if engine == "compiled":
@@ -203,6 +203,13 @@ def load_traffic_checkpoint(sc: Scenario, path: Path) -> tuple[Network, int, flo
     arrays.update(logs)
     steps = int(meta["steps_done"])
     net = build_traffic_network(sc, start_slot=steps * sc.network.slots_per_step)
+    saved = state.get("engine", "simpy")
+    if saved != net.engine:  # auto resolved otherwise than when the run started
+        raise ConfigError(
+            "--resume",
+            f"the checkpoint in {path.parent} was written by the {saved} engine, this run "
+            f"would use the {net.engine} engine (set network.engine: {saved})",
+        )
     load_network_state(net, state, arrays)
     return net, steps, float(meta["wall_s"]), parts
 

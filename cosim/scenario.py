@@ -236,7 +236,9 @@ def _check_engine(base: Scenario, traffic: TrafficConfig | None) -> None:
     from channels.compiled import unsupported
     from cosim.netrun import traffic_sizes
 
-    reason = unsupported(base.network, traffic_sizes(base, traffic), base.slots)
+    reason = unsupported(
+        base.network, traffic_sizes(base, traffic), base.slots, base.aoi.replay_window
+    )
     if reason is not None:
         raise ConfigError("network.engine", f"the compiled engine cannot run {reason}")
 

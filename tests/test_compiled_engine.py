@@ -524,6 +524,9 @@ UNSUPPORTED: dict[str, dict[str, Any]] = {
     "ideal-outage": {"channel": {"kind": "ideal"}, "outages": [{"node": 2, "start": 0, "end": 5}]},
     "delay": {"delay_slots": 2},
     "63-fragments": _MAXFRAG,
+    "huge-queue": {"schedule": {"kind": "alternate", "tuple_queue": 10**30}},
+    "huge-batch": {"schedule": {"kind": "alternate", "tuples_per_batch": 2**63 - 1}},
+    "huge-relay-age": {"routing": {"kind": "flooding", "relay_max_age": 2**62}},
 }
 
 
@@ -622,3 +625,28 @@ def test_a_compiled_run_is_unaffected_by_another_in_between() -> None:
     other.run_slots(with_engine(RANDOM["r09"], "compiled").slots)
     interleaved.run_slots(sc.slots)
     assert_same_run(interleaved, first, sc.steps)
+
+
+def test_running_past_the_end_it_was_built_for_is_refused() -> None:
+    """The rings are sized for the run's length: going on past it would be unchecked."""
+    sc = scenario_from_dict(RANDOM["r00"])
+    net = build_traffic_network(sc)
+    assert isinstance(net, compiled_class())
+    net.run_slots(sc.slots)
+    with pytest.raises(ValueError, match="past the end"):
+        net.run_slots(sc.slots + 1)
+
+
+def test_resume_on_the_other_engine_is_a_user_error(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A checkpoint of the compiled engine, resumed where auto now picks SimPy (numba gone),
+    is refused with a one-line reason instead of failing on the state."""
+    import channels.compiled
+
+    sc = resume_scenario("grid-flooding", engine="auto")
+    crashed_run(sc, tmp_path / "cut", 130)
+    monkeypatch.setattr(channels.compiled, "numba_missing", lambda: "numba is not installed")
+    with pytest.raises(ConfigError) as err:
+        run_to_dir(sc, tmp_path / "cut", resume=True, progress=False)
+    assert err.value.path == "--resume" and "compiled engine" in err.value.problem
