@@ -22,6 +22,7 @@ State layout (see the field constants in ``channels._kernels``): ``S[node, field
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -349,12 +350,26 @@ class CompiledNetwork:
         self.deliveries.load(arrays["delivery_rows"])
 
 
-def warm_up() -> None:
+def kernels_cached() -> bool:
+    """Whether compiled kernels for the current sources are in numba's on-disk cache (a
+    guess from numba's cache index; False when it cannot tell)."""
+    from channels import _kernels
+
+    try:
+        return bool(_kernels.run._cache._cache_file._load_index())
+    except Exception:  # numba internals: no cache, or another layout
+        return False
+
+
+def warm_up(notify: Callable[[str], None] | None = None) -> None:
     """Load (or, the first time on a machine, compile and cache) the kernels, by running
-    a tiny network: timings and parallel workers then start from loaded code."""
+    a tiny network: timings and parallel workers then start from loaded code. ``notify``
+    hears a line before a compilation (which takes about half a minute)."""
     global _warm
     if _warm:
         return
+    if notify is not None and not kernels_cached():
+        notify("compiling the network kernels (once for these sources, about 30 s) ...")
     from channels.config import (
         BernoulliChannelConfig,
         EncodingConfig,

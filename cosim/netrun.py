@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 import json
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -223,6 +224,10 @@ def remove_checkpoint(path: Path) -> None:
         tmp.unlink(missing_ok=True)
 
 
+def _notice(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
+
+
 def _stops(steps: int, done: int, every: int) -> list[int]:
     """Step counts to run to: a hundred progress updates plus the checkpoints."""
     marks = {max(1, steps * c // 100) for c in range(1, 101)}
@@ -250,7 +255,7 @@ def run_traffic(
     if net.engine == "compiled":  # load the kernels before the clock starts
         from channels.compiled import warm_up
 
-        warm_up()
+        warm_up(_notice if Progress.shows(progress) else None)
     t0 = time.perf_counter()
     with Progress(sc.steps, f"{sc.name}", enabled=progress) as bar:
         bar.update(done)

@@ -16,11 +16,16 @@ class Progress:
         self.total = max(1, int(total))
         self.label = label
         self.stream = stream or sys.stderr
-        self.enabled = self.stream.isatty() if enabled is None else enabled
+        self.enabled = Progress.shows(enabled, self.stream)
         self.start = time.perf_counter()
         self._last = 0.0
         self.done = 0
         self.extra = ""
+
+    @staticmethod
+    def shows(enabled: bool | None, stream: TextIO | None = None) -> bool:
+        """Whether a bar with this ``enabled`` setting would draw (for other notices)."""
+        return (stream or sys.stderr).isatty() if enabled is None else enabled
 
     def __enter__(self) -> Progress:
         return self

@@ -650,3 +650,20 @@ def test_resume_on_the_other_engine_is_a_user_error(
     with pytest.raises(ConfigError) as err:
         run_to_dir(sc, tmp_path / "cut", resume=True, progress=False)
     assert err.value.path == "--resume" and "compiled engine" in err.value.problem
+
+
+def test_a_run_on_a_terminal_says_when_it_compiles_the_kernels(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The first run on a machine pauses to compile: with a progress bar it says so first;
+    without one (pipes, CI) it stays quiet."""
+    import channels.compiled
+
+    sc = scenario_from_dict(RANDOM["r00"])
+    monkeypatch.setattr(channels.compiled, "kernels_cached", lambda: False)
+    monkeypatch.setattr(channels.compiled, "_warm", False)
+    run_traffic(sc, progress=False)
+    assert "compiling" not in capsys.readouterr().err
+    monkeypatch.setattr(channels.compiled, "_warm", False)
+    run_traffic(sc, progress=True)
+    assert "compiling the network kernels" in capsys.readouterr().err
