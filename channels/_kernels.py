@@ -12,6 +12,12 @@ Sets of steps are kept differently from the SimPy engine (same contents, other f
   entry left from an older step simply does not match, so nothing is ever cleared, and
   the steps of one origin lie side by side in memory;
 * the own tuple queue and the replay window are rings of runs ``[a, b)``.
+
+Speed: numba counts the references to each array handed to a compiled function, an atomic
+operation per array and call, which took most of the time when every reception was such
+a call. The per-access and per-reception functions are therefore compiled without that
+bookkeeping (``_nrt=False``; they never allocate) and the small helpers are inlined. Only
+``run`` allocates: it grows the buffers it returns.
 """
 
 from __future__ import annotations
