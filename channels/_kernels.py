@@ -97,7 +97,8 @@ C_GAPMODE = 11  # 0: every slot, 1: drawn gaps, 2: never
 C_RECORD = 12
 C_REPCAP = 13
 C_TXBOUND = 14  # the most packets one select can send
-C_FIELDS = 15
+C_ALOHA = 15  # 0: broadcast, 1: slotted ALOHA, 2: slotted ALOHA with full duplex
+C_FIELDS = 16
 # config CF (float64)
 CF_BUDGET = 0
 CF_RSHARE = 1
@@ -781,6 +782,9 @@ def run(
     W = RW.shape[1]
     acc = np.empty(n, np.int64)
     senders = np.empty(n, np.int64)
+    aloha = C[C_ALOHA]  # 0: every neighbour hears; 1: slotted ALOHA; 2: it, full duplex
+    heard = np.zeros(n, np.int64)  # ALOHA: transmitting neighbours of each node
+    sending = np.zeros(n, np.uint8)
     new_runs = np.empty((horizon + 2, 2), np.int64)
     done_runs = np.empty((horizon + 2, 2), np.int64)
     while True:
@@ -854,6 +858,9 @@ def run(
                 p -= 1
             senders[p] = s0
         receptions = 0
+        if aloha:
+            heard[:] = 0
+            sending[:] = 0
         for q in range(ns):
             r0 = senders[q]
             s = tx[r0, 0]
@@ -861,6 +868,10 @@ def run(
             while end < ntx and tx[end, 0] == s:
                 end += 1
             receptions += DEG[s] * (end - r0)
+            if aloha:
+                sending[s] = 1
+                for d in range(DEG[s]):
+                    heard[NB[s, d]] += 1
         if record and dlen + receptions > dlog.shape[0]:
             bigger = np.empty((2 * (dlen + receptions), dlog.shape[1]), np.int64)
             bigger[:dlen] = dlog[:dlen]
@@ -877,6 +888,8 @@ def run(
                 end += 1
             for d in range(DEG[s]):
                 rcv = NB[s, d]
+                if aloha and (heard[rcv] != 1 or (aloha == 1 and sending[rcv] != 0)):
+                    continue  # ``AlohaChannel.hear``: a collision, or busy sending itself
                 for r in range(r0, end):
                     new, alen = _receive(
                         rcv,

@@ -7,9 +7,10 @@ by slot, and gives the same logs bit for bit: the same access gaps from the same
 stream (drawn here, in the order the SimPy engine draws them), the same packets, the
 same deliveries and AoI records in the same order.
 
-It runs what the broadcast flusher of the SimPy engine runs: channels whose every
-neighbour hears every packet at the end of its slot (``bernoulli``, ``ideal``), without
-outages or propagation delay, with no learners attached (no policy payloads, no hooks).
+It runs the channels whose deliveries need no random draws beyond the access gaps:
+every neighbour hears every packet at the end of its slot (``bernoulli``, ``ideal``), or
+exactly those neighbours that heard no other transmission (``aloha``); without outages or
+propagation delay, with no learners attached (no policy payloads, no hooks).
 ``unsupported`` says why a scenario is outside that; ``network.engine: auto`` then uses
 the SimPy engine.
 
@@ -30,7 +31,14 @@ import numpy as np
 from channels.aoi import AoiLog
 from channels.config import AlternateScheduleConfig, NetworkConfig, ShareScheduleConfig
 from channels.encoding import ItemSizes, check_sizes
-from channels.models import NEVER, BernoulliChannel, IdealChannel, build_channel, model_for
+from channels.models import (
+    NEVER,
+    AlohaChannel,
+    BernoulliChannel,
+    IdealChannel,
+    build_channel,
+    model_for,
+)
 from channels.network import DeliveryLog, horizon_steps, relay_sources
 from channels.topology import neighbours
 
@@ -64,8 +72,8 @@ def unsupported(
 ) -> str | None:
     """Why the compiled engine cannot run this network-only scenario (None: it can)."""
     model = model_for(cfg.channel)
-    if model not in (BernoulliChannel, IdealChannel):
-        return f"channel kind {cfg.channel.KIND!r} (it runs bernoulli and ideal)"
+    if model not in (BernoulliChannel, IdealChannel, AlohaChannel):
+        return f"channel kind {cfg.channel.KIND!r} (it runs bernoulli, aloha and ideal)"
     if cfg.outages:
         return "outages"
     if cfg.delay_slots:
@@ -180,6 +188,8 @@ class CompiledNetwork:
         C[K.C_HORIZON] = horizon
         C[K.C_RECORD] = cfg.record_deliveries
         C[K.C_REPCAP] = replay_capacity
+        if isinstance(channel, AlohaChannel):
+            C[K.C_ALOHA] = 2 if channel.full_duplex else 1
         CF = np.zeros(K.CF_FIELDS, np.float64)
         CF[K.CF_BUDGET] = channel.budget
         CF[K.CF_RSHARE] = routing.relay_share

@@ -136,6 +136,9 @@ def random_scenario(seed: int) -> dict[str, Any]:
         else:
             p = round(r.uniform(0.05, 0.95) if r.random() < 0.4 else r.uniform(0.3, 0.95), 4)
         channel = {"kind": "bernoulli", "p": p, "bits_per_slot": bits}
+        side = random.Random(10_000 + seed)  # its own stream: the draws above stay as they were
+        if side.random() < 0.25:
+            channel = {**channel, "kind": "aloha", "full_duplex": side.random() < 0.5}
     routing = {
         "kind": "flooding" if rich or r.random() < 0.6 else "none",
         "relay_order": r.choice(["freshest", "fifo", "newest_version", "round_robin"]),
@@ -333,8 +336,10 @@ def test_the_generator_covers_every_knob() -> None:
     assert {n.topology.kind for n in nets} == {
         "full", "line", "ring", "star", "grid", "geometric", "edges"
     }  # fmt: skip
-    assert {n.channel.KIND for n in nets} == {"bernoulli", "ideal"}  # type: ignore[attr-defined]
-    ps = [n.channel.p for n in nets if n.channel.KIND == "bernoulli"]  # type: ignore[attr-defined]
+    assert {n.channel.KIND for n in nets} == {"bernoulli", "aloha", "ideal"}  # type: ignore[attr-defined]
+    aloha = [n.channel for n in nets if n.channel.KIND == "aloha"]  # type: ignore[attr-defined]
+    assert {c.full_duplex for c in aloha} == {True, False}  # type: ignore[attr-defined]
+    ps = [n.channel.p for n in nets if n.channel.KIND != "ideal"]  # type: ignore[attr-defined]
     assert 1.0 in ps and min(ps) < 0.05
     assert {n.routing.kind for n in nets} == {"flooding", "none"}
     flood = [n.routing for n in nets if n.routing.kind == "flooding"]
@@ -349,7 +354,7 @@ def test_the_generator_covers_every_knob() -> None:
     assert {n.encoding.value for n in nets} == {"float32", "float16"}
     assert {n.record_deliveries for n in nets} == {True, False}
     assert {n.topology.n_agents for n in nets} >= {2, 9}
-    bern = [sc for sc in scs if sc.network.channel.KIND == "bernoulli"]
+    bern = [sc for sc in scs if sc.network.channel.KIND != "ideal"]
     frags = {fragments(sc) for sc in bern}
     assert {2, 10} <= frags and max(frags) <= 10
     assert any(sc.traffic.sources is not None for sc in scs)  # type: ignore[union-attr]
@@ -425,6 +430,11 @@ RESUME = {
         "channel": {"kind": "ideal"},
         "schedule": {"kind": "share", "policy_share": 0.3},
         "slots_per_step": 2,
+    },
+    "aloha-grid": {  # collisions decide who hears what
+        "topology": {"kind": "grid", "n_agents": 9},
+        "channel": {"kind": "aloha", "p": 0.3, "bits_per_slot": 8000},
+        "routing": {"kind": "flooding"},
     },
     "ring-fifo-small-p": {
         "topology": {"kind": "ring", "n_agents": 5},
@@ -515,7 +525,6 @@ def test_run_traffic_resumes_from_a_left_checkpoint(every: int, tmp_path: Path) 
 
 # ---------------------------------------------------------------------- selection
 UNSUPPORTED: dict[str, dict[str, Any]] = {
-    "aloha": {"channel": {"kind": "aloha", "p": 0.3, "bits_per_slot": 1000}},
     "erasure": {"channel": {"kind": "erasure", "q": 0.6, "bits_per_slot": 1000}},
     "erasure-ack": {"channel": {"kind": "erasure", "q": 0.6, "ack": True, "bits_per_slot": 1000}},
     "gilbert-elliott": {"channel": {"kind": "gilbert_elliott", "bits_per_slot": 1000}},
@@ -575,14 +584,14 @@ def test_engine_compiled_refuses_what_it_cannot_run(name: str) -> None:
 
 def test_an_unknown_engine_is_a_config_error() -> None:
     with pytest.raises(ConfigError, match=r"^network\.engine: "):
-        scenario_from_dict(unsupported("aloha", "numba"))
+        scenario_from_dict(unsupported("erasure", "numba"))
 
 
 def test_cli_run_with_an_unsupported_compiled_scenario_is_one_line_exit_2(
     tmp_path: Path,
 ) -> None:
-    f = tmp_path / "aloha.yaml"
-    f.write_text(yaml.safe_dump(unsupported("aloha", "auto")))
+    f = tmp_path / "erasure.yaml"
+    f.write_text(yaml.safe_dump(unsupported("erasure", "auto")))
     proc = subprocess.run(
         [sys.executable, "-m", "cosim", "run", str(f), "--out", str(tmp_path / "out"),
          "--quiet", "--set", "network.engine=compiled"],
