@@ -98,12 +98,14 @@ C_RECORD = 12
 C_REPCAP = 13
 C_TXBOUND = 14  # the most packets one select can send
 C_ALOHA = 15  # 0: broadcast, 1: slotted ALOHA, 2: slotted ALOHA with full duplex
-C_FIELDS = 16
+C_ERASURE = 16  # the erasure channel (no acks): losses drawn from the network's generator
+C_FIELDS = 17
 # config CF (float64)
 CF_BUDGET = 0
 CF_RSHARE = 1
 CF_SHARE = 2
-CF_FIELDS = 3
+CF_Q = 3  # erasure: delivery probability per packet and neighbour
+CF_FIELDS = 4
 # globals G
 G_EID = 0  # event order counter
 G_PACKETS = 1
@@ -766,10 +768,12 @@ def run(
     alen,
     need,
     tx,
+    rng,
 ):  # type: ignore[no-untyped-def]
-    """Run the slots before ``t_end``; stop early, before a slot, when nodes that access
-    in it need a new block of gaps (``NEED_GAPS``, the nodes in ``need`` in the order the
-    SimPy engine would draw them) or a replay ring is nearly full (``GROW_REPLAY``).
+    """Run the slots before ``t_end`` (``rng``: the network's generator, for losses); stop
+    early, before a slot, when nodes that access in it need a new block of gaps
+    (``NEED_GAPS``, the nodes in ``need`` in the order the SimPy engine would draw them)
+    or a replay ring is nearly full (``GROW_REPLAY``).
 
     Returns (status, slot reached, delivery rows, their count, AoI rows, their count,
     nodes in ``need``, the packet buffer ``tx``, grown where a slot needed more room).
@@ -783,6 +787,8 @@ def run(
     acc = np.empty(n, np.int64)
     senders = np.empty(n, np.int64)
     aloha = C[C_ALOHA]  # 0: every neighbour hears; 1: slotted ALOHA; 2: it, full duplex
+    erasure = C[C_ERASURE] != 0  # each (packet, neighbour) arrives with probability q
+    q_erasure = CF[CF_Q]
     heard = np.zeros(n, np.int64)  # ALOHA: transmitting neighbours of each node
     sending = np.zeros(n, np.uint8)
     new_runs = np.empty((horizon + 2, 2), np.int64)
@@ -886,45 +892,62 @@ def run(
             end = r0 + 1
             while end < ntx and tx[end, 0] == s:
                 end += 1
-            for d in range(DEG[s]):
+            deg = DEG[s]
+            # the (receiver, packet) pairs in the SimPy engine's order: receiver by receiver,
+            # or for the erasure channel packet by packet (one draw per pair, in that order)
+            d = 0
+            r = r0
+            for _w in range(deg * (end - r0)):
                 rcv = NB[s, d]
+                pr = r
+                if erasure:
+                    d += 1
+                    if d == deg:
+                        d = 0
+                        r += 1
+                else:
+                    r += 1
+                    if r == end:
+                        r = r0
+                        d += 1
                 if aloha and (heard[rcv] != 1 or (aloha == 1 and sending[rcv] != 0)):
                     continue  # ``AlohaChannel.hear``: a collision, or busy sending itself
-                for r in range(r0, end):
-                    new, alen = _receive(
-                        rcv,
-                        s,
-                        tx[r, 1],
-                        tx[r, 2],
-                        tx[r, 3],
-                        tx[r, 4],
-                        tx[r, 5],
-                        tx[r, 7],
-                        step,
-                        S,
-                        P,
-                        DH,
-                        PB,
-                        PC,
-                        RW,
-                        MD,
-                        C,
-                        RF,
-                        new_runs,
-                        done_runs,
-                        alog,
-                        alen,
-                    )
-                    if record:  # (no row view: each view costs a reference count)
-                        dlog[dlen, 0] = t
-                        dlog[dlen, 1] = rcv
-                        dlog[dlen, 2] = tx[r, 2]
-                        dlog[dlen, 3] = s
-                        dlog[dlen, 4] = tx[r, 1]
-                        dlog[dlen, 5] = tx[r, 3]
-                        dlog[dlen, 6] = tx[r, 4]
-                        dlog[dlen, 7] = tx[r, 5]
-                        dlog[dlen, 8] = tx[r, 7]
-                        dlog[dlen, 9] = tx[r, 6]
-                        dlog[dlen, 10] = 1 if new else 0
-                        dlen += 1
+                if erasure and not rng.random() < q_erasure:
+                    continue  # ``ErasureChannel.hear``: lost on this link
+                new, alen = _receive(
+                    rcv,
+                    s,
+                    tx[pr, 1],
+                    tx[pr, 2],
+                    tx[pr, 3],
+                    tx[pr, 4],
+                    tx[pr, 5],
+                    tx[pr, 7],
+                    step,
+                    S,
+                    P,
+                    DH,
+                    PB,
+                    PC,
+                    RW,
+                    MD,
+                    C,
+                    RF,
+                    new_runs,
+                    done_runs,
+                    alog,
+                    alen,
+                )
+                if record:  # (no row view: each view costs a reference count)
+                    dlog[dlen, 0] = t
+                    dlog[dlen, 1] = rcv
+                    dlog[dlen, 2] = tx[pr, 2]
+                    dlog[dlen, 3] = s
+                    dlog[dlen, 4] = tx[pr, 1]
+                    dlog[dlen, 5] = tx[pr, 3]
+                    dlog[dlen, 6] = tx[pr, 4]
+                    dlog[dlen, 7] = tx[pr, 5]
+                    dlog[dlen, 8] = tx[pr, 7]
+                    dlog[dlen, 9] = tx[pr, 6]
+                    dlog[dlen, 10] = 1 if new else 0
+                    dlen += 1

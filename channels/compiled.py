@@ -35,6 +35,7 @@ from channels.models import (
     NEVER,
     AlohaChannel,
     BernoulliChannel,
+    ErasureChannel,
     IdealChannel,
     build_channel,
     model_for,
@@ -72,8 +73,10 @@ def unsupported(
 ) -> str | None:
     """Why the compiled engine cannot run this network-only scenario (None: it can)."""
     model = model_for(cfg.channel)
-    if model not in (BernoulliChannel, IdealChannel, AlohaChannel):
-        return f"channel kind {cfg.channel.KIND!r} (it runs bernoulli, aloha and ideal)"
+    if model not in (BernoulliChannel, IdealChannel, AlohaChannel, ErasureChannel):
+        return f"channel kind {cfg.channel.KIND!r} (it runs bernoulli, aloha, erasure, ideal)"
+    if getattr(cfg.channel, "ack", False):
+        return "erasure with ack (retransmissions)"
     if cfg.outages:
         return "outages"
     if cfg.delay_slots:
@@ -194,6 +197,9 @@ class CompiledNetwork:
         CF[K.CF_BUDGET] = channel.budget
         CF[K.CF_RSHARE] = routing.relay_share
         CF[K.CF_SHARE] = 0.0 if alternate else schedule.policy_share  # type: ignore[attr-defined]
+        if isinstance(channel, ErasureChannel):
+            C[K.C_ERASURE] = 1
+            CF[K.CF_Q] = channel.q
 
         ring = _pow2(horizon + 2)
         frags = [s.fragment_bits() for s in sizes]
@@ -294,7 +300,7 @@ class CompiledNetwork:
                 end_slot, c["C"], c["CF"], st["G"], st["S"], st["F"], st["P"], st["DH"],
                 st["PB"], st["PC"], st["OQ"], st["RW"], st["MD"], st["GB"], c["NB"],
                 c["DEG"], c["RF"], c["TB"], c["NF"], c["FB"], c["HDR"], c["SRC"],
-                c["HAS_T"], dlog, 0, alog, 0, self._need, self._tx,
+                c["HAS_T"], dlog, 0, alog, 0, self._need, self._tx, self.rng,
             )  # fmt: skip
             self.deliveries.extend(dlog[:dlen])
             self.aoi.extend(alog[:alen])

@@ -139,6 +139,12 @@ def random_scenario(seed: int) -> dict[str, Any]:
         side = random.Random(10_000 + seed)  # its own stream: the draws above stay as they were
         if side.random() < 0.25:
             channel = {**channel, "kind": "aloha", "full_duplex": side.random() < 0.5}
+        elif side.random() < 0.2:
+            channel = {
+                "kind": "erasure",
+                "q": round(side.uniform(0.2, 1.0), 3),
+                "bits_per_slot": bits,
+            }
     routing = {
         "kind": "flooding" if rich or r.random() < 0.6 else "none",
         "relay_order": r.choice(["freshest", "fifo", "newest_version", "round_robin"]),
@@ -336,10 +342,11 @@ def test_the_generator_covers_every_knob() -> None:
     assert {n.topology.kind for n in nets} == {
         "full", "line", "ring", "star", "grid", "geometric", "edges"
     }  # fmt: skip
-    assert {n.channel.KIND for n in nets} == {"bernoulli", "aloha", "ideal"}  # type: ignore[attr-defined]
+    kinds = {n.channel.KIND for n in nets}  # type: ignore[attr-defined]
+    assert kinds == {"bernoulli", "aloha", "erasure", "ideal"}
     aloha = [n.channel for n in nets if n.channel.KIND == "aloha"]  # type: ignore[attr-defined]
     assert {c.full_duplex for c in aloha} == {True, False}  # type: ignore[attr-defined]
-    ps = [n.channel.p for n in nets if n.channel.KIND != "ideal"]  # type: ignore[attr-defined]
+    ps = [n.channel.p for n in nets if hasattr(n.channel, "p")]
     assert 1.0 in ps and min(ps) < 0.05
     assert {n.routing.kind for n in nets} == {"flooding", "none"}
     flood = [n.routing for n in nets if n.routing.kind == "flooding"]
@@ -430,6 +437,11 @@ RESUME = {
         "channel": {"kind": "ideal"},
         "schedule": {"kind": "share", "policy_share": 0.3},
         "slots_per_step": 2,
+    },
+    "erasure-line": {  # losses drawn from the network's generator inside the kernels
+        "topology": {"kind": "line", "n_agents": 5},
+        "channel": {"kind": "erasure", "q": 0.7, "bits_per_slot": 8000},
+        "routing": {"kind": "flooding", "relay_order": "fifo"},
     },
     "aloha-grid": {  # collisions decide who hears what
         "topology": {"kind": "grid", "n_agents": 9},
@@ -525,7 +537,6 @@ def test_run_traffic_resumes_from_a_left_checkpoint(every: int, tmp_path: Path) 
 
 # ---------------------------------------------------------------------- selection
 UNSUPPORTED: dict[str, dict[str, Any]] = {
-    "erasure": {"channel": {"kind": "erasure", "q": 0.6, "bits_per_slot": 1000}},
     "erasure-ack": {"channel": {"kind": "erasure", "q": 0.6, "ack": True, "bits_per_slot": 1000}},
     "gilbert-elliott": {"channel": {"kind": "gilbert_elliott", "bits_per_slot": 1000}},
     "node-outage": {"outages": [{"node": 1, "start": 10, "end": 50}]},
@@ -584,14 +595,14 @@ def test_engine_compiled_refuses_what_it_cannot_run(name: str) -> None:
 
 def test_an_unknown_engine_is_a_config_error() -> None:
     with pytest.raises(ConfigError, match=r"^network\.engine: "):
-        scenario_from_dict(unsupported("erasure", "numba"))
+        scenario_from_dict(unsupported("gilbert-elliott", "numba"))
 
 
 def test_cli_run_with_an_unsupported_compiled_scenario_is_one_line_exit_2(
     tmp_path: Path,
 ) -> None:
-    f = tmp_path / "erasure.yaml"
-    f.write_text(yaml.safe_dump(unsupported("erasure", "auto")))
+    f = tmp_path / "gilbert-elliott.yaml"
+    f.write_text(yaml.safe_dump(unsupported("gilbert-elliott", "auto")))
     proc = subprocess.run(
         [sys.executable, "-m", "cosim", "run", str(f), "--out", str(tmp_path / "out"),
          "--quiet", "--set", "network.engine=compiled"],
