@@ -7,10 +7,11 @@ by slot, and gives the same logs bit for bit: the same access gaps from the same
 stream (drawn here, in the order the SimPy engine draws them), the same packets, the
 same deliveries and AoI records in the same order.
 
-It runs the channels whose deliveries need no random draws beyond the access gaps:
-every neighbour hears every packet at the end of its slot (``bernoulli``, ``ideal``), or
-exactly those neighbours that heard no other transmission (``aloha``); without outages or
-propagation delay, with no learners attached (no policy payloads, no hooks).
+It runs ``bernoulli`` and ``ideal`` (every neighbour hears every packet at the end of its
+slot), ``aloha`` (those that heard no other transmission) and ``erasure`` without acks
+(each packet and neighbour drawn from the network's generator, which numba advances with
+the same stream as NumPy); without outages or propagation delay, with no learners
+attached (no policy payloads, no hooks).
 ``unsupported`` says why a scenario is outside that; ``network.engine: auto`` then uses
 the SimPy engine.
 
