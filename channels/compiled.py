@@ -31,7 +31,7 @@ import numpy as np
 
 from channels.aoi import AoiLog
 from channels.config import AlternateScheduleConfig, NetworkConfig, ShareScheduleConfig
-from channels.encoding import ItemSizes, check_sizes
+from channels.encoding import ItemSizes
 from channels.models import (
     NEVER,
     AlohaChannel,
@@ -41,8 +41,13 @@ from channels.models import (
     build_channel,
     model_for,
 )
-from channels.network import DeliveryLog, horizon_steps, relay_sources
-from channels.topology import neighbours
+from channels.network import (
+    DeliveryLog,
+    check_agent_sizes,
+    hearers,
+    horizon_steps,
+    relay_sources,
+)
 
 MAX_FRAGMENTS = 62  # fragments of one policy version tracked in an int64 bit mask
 MAX_STEPS = (1 << 31) - 1  # steps are kept as int32 in the rings
@@ -150,10 +155,7 @@ class CompiledNetwork:
         from channels import _kernels as K
 
         n = cfg.topology.n_agents
-        if len(sizes) != n:
-            raise ValueError(f"sizes: {len(sizes)} agents given, topology has {n}")
-        for s in sizes:
-            check_sizes(s)
+        check_agent_sizes(n, sizes)
         reason = unsupported(cfg, sizes, end_slot, replay_capacity)
         if reason is not None:
             raise ValueError(f"engine: the compiled engine cannot run {reason}")
@@ -166,12 +168,7 @@ class CompiledNetwork:
         self.aoi = AoiLog()
         self.deliveries = DeliveryLog()
         channel = build_channel(cfg.channel, n, rng)
-        ideal = isinstance(channel, IdealChannel)
-        nbrs = (
-            tuple(tuple(r for r in range(n) if r != s) for s in range(n))
-            if ideal
-            else neighbours(cfg.topology)
-        )
+        nbrs = hearers(cfg, channel)
         horizon = horizon_steps(cfg, end_slot)
         self.horizon = horizon
         routing, schedule = cfg.routing, cfg.schedule

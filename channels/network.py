@@ -91,6 +91,24 @@ def relay_sources(nbrs: Sequence[Sequence[int]], prune: bool) -> list[frozenset[
     return out
 
 
+def hearers(cfg: NetworkConfig, channel: ChannelModel) -> tuple[tuple[int, ...], ...]:
+    """Who hears each node's broadcasts: its topology neighbours, or on the ideal channel
+    (a central bus) every other agent."""
+    n = cfg.topology.n_agents
+    topo = neighbours(cfg.topology)  # checks the topology either way
+    if isinstance(channel, IdealChannel):
+        return tuple(tuple(r for r in range(n) if r != s) for s in range(n))
+    return topo
+
+
+def check_agent_sizes(n: int, sizes: list[ItemSizes]) -> None:
+    """One set of message sizes per agent, each valid."""
+    if len(sizes) != n:
+        raise ValueError(f"sizes: {len(sizes)} agents given, topology has {n}")
+    for s in sizes:
+        check_sizes(s)
+
+
 def horizon_steps(cfg: NetworkConfig, end_slot: int = NEVER) -> int:
     """Steps back from the current one within which tuples still count as arriving: what
     the tuple queue and the relays can still deliver, plus the propagation delay."""
@@ -121,21 +139,14 @@ class Network:
         policy_payload: Callable[[int], Any] | None = None,
     ) -> None:
         n = cfg.topology.n_agents
-        if len(sizes) != n:
-            raise ValueError(f"sizes: {len(sizes)} agents given, topology has {n}")
-        for s in sizes:
-            check_sizes(s)
+        check_agent_sizes(n, sizes)
         self.cfg = cfg
         self.n = n
         self.env = env if env is not None else simpy.Environment()
         self.rng = rng
         self.k = cfg.slots_per_step
         self.channel: ChannelModel = build_channel(cfg.channel, n, rng)
-        ideal = isinstance(self.channel, IdealChannel)
-        topo = neighbours(cfg.topology)
-        self.nbrs: tuple[tuple[int, ...], ...] = (
-            tuple(tuple(r for r in range(n) if r != s) for s in range(n)) if ideal else topo
-        )
+        self.nbrs = hearers(cfg, self.channel)
         relay_from = relay_sources(self.nbrs, cfg.routing.prune)
         horizon = horizon_steps(cfg, end_slot)
         self.aoi = AoiLog()
