@@ -208,6 +208,14 @@ class ExplorationConfig(ConfigBase):
     Ornstein-Uhlenbeck, discretised as in the authors' code:
     ``x <- x + theta*(mu - x)*dt + sigma*sqrt(dt)*N(0, 1)``; gaussian: ``sigma*N(0, 1)``.
     The effective sigma is ``max(sigma * decay^k, sigma_min)`` after k exploring act calls.
+
+    ``reset`` says when the OU state returns to ``mu``. ``epoch`` (the default, this
+    project's reading so far) restarts it at every epoch, so with theta 0.1, dt 0.01 its
+    standard deviation only grows to about 0.125 in a 25-step epoch. ``never`` keeps it
+    running across epochs, as the authors' noise class does (it has no reset); then it
+    reaches its stationary deviation sigma / sqrt(2 theta) (0.56 for the defaults) over
+    about 1 / (theta dt) steps. The Lillicrap et al. (DDPG) settings are theta 0.15,
+    sigma 0.2, dt 1 (stationary deviation about 0.37, time constant about 7 steps).
     """
 
     kind: str = param("ou", doc="noise process", choices=("ou", "gaussian", "none"))
@@ -219,6 +227,11 @@ class ExplorationConfig(ConfigBase):
         1.0, doc="multiplicative sigma decay per exploring act call", gt=0.0, le=1.0
     )
     sigma_min: float = param(0.0, doc="floor of the decayed sigma", ge=0.0)
+    reset: str = param(
+        "epoch",
+        doc="when the OU state restarts at mu: every epoch, or never (the authors' code)",
+        choices=("epoch", "never"),
+    )
 
     def _check(self) -> None:
         if self.sigma_min > self.sigma:

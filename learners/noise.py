@@ -42,8 +42,10 @@ class Exploration:
         self.calls = 0
 
     def reset(self) -> None:
-        """Restart the OU process at ``mu`` (call at episode starts); the decay keeps going."""
-        self.x.fill_(self.cfg.mu)
+        """Restart the OU process at ``mu`` (called at epoch starts) unless ``reset`` is
+        ``never``; the sigma decay keeps going either way."""
+        if self.cfg.reset == "epoch":
+            self.x.fill_(self.cfg.mu)
 
     def sample(self, gen: torch.Generator) -> Tensor:
         """Advance the process one step and return the noise (a fresh tensor)."""
