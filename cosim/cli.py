@@ -13,6 +13,7 @@ from importlib import resources
 from pathlib import Path
 
 from cosim.configload import ConfigError
+from cosim.evaluation import BASELINE_EPISODES
 
 EXIT_USER_ERROR = 2
 
@@ -120,7 +121,15 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 def cmd_report(args: argparse.Namespace) -> int:
     from cosim.report import write_report
 
-    out = write_report(Path(args.dir), Path(args.out) if args.out else None)
+    for name in ("baseline_episodes", "eval_episodes"):
+        if getattr(args, name) < 0:
+            raise ConfigError("--" + name.replace("_", "-"), "must be >= 0")
+    out = write_report(
+        Path(args.dir),
+        Path(args.out) if args.out else None,
+        baseline_episodes=args.baseline_episodes,
+        eval_episodes=args.eval_episodes,
+    )
     print(f"report in {out}/", file=sys.stderr)
     return 0
 
@@ -182,6 +191,18 @@ def parser() -> argparse.ArgumentParser:
     sp = sub.add_parser("report", help="figures and tables for a run or a sweep directory")
     sp.add_argument("dir")
     sp.add_argument("--out", help="where to write (default: DIR/report)")
+    sp.add_argument(
+        "--baseline-episodes",
+        type=int,
+        default=BASELINE_EPISODES,
+        help=f"episodes per baseline policy (default {BASELINE_EPISODES}; 0: no baselines)",
+    )
+    sp.add_argument(
+        "--eval-episodes",
+        type=int,
+        default=0,
+        help="evaluate every run's final learners on this many noise-free episodes (0: off)",
+    )
     sp.set_defaults(func=cmd_report)
     return p
 

@@ -244,17 +244,11 @@ class Lockstep:
 
     def evaluate(self) -> float:
         """Mean per-step reward of noise-free episodes on a separate task instance."""
-        totals = []
-        for _ in range(self.sc.train.eval_episodes):
-            states = self.eval_task.reset(self.eval_rng)
-            rs = []
-            for _t in range(self.spec.horizon):
-                res = self.eval_task.step(self.learners.act(states, explore=False))
-                rs.append(float(np.mean(res.rewards)))
-                states = res.next_states
-                if res.done:
-                    break
-            totals.append(float(np.mean(rs)))
+        from cosim.evaluation import episode_rewards
+
+        totals = episode_rewards(
+            self.eval_task, self.learners, self.sc.train.eval_episodes, self.eval_rng
+        )
         return float(np.mean(totals))
 
     def run(self, progress: bool | None = None) -> RunResult:

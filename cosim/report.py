@@ -5,6 +5,11 @@ reason it was skipped), ``summary.csv`` (one row per config), ``runs.csv`` (one 
 run) and PNG figures: reward per epoch (the paper's "comparison with centralized
 training" and "3DPG with communication"), eval reward, a snapshot of the policy AoI at
 agent 1 (the paper's AoI figure), the policy AoI CCDF, data availability and speed.
+Learning runs also get ``baselines.csv`` (random, stand-still, best-constant and, for the
+spread task, nearest-landmark policies scored on the runs' task, drawn as reference lines on
+the reward figures), ``variance.csv`` (the training-variance measures of
+:mod:`cosim.variance` over the plateau) and, with ``eval_episodes``, a post-hoc noise-free
+evaluation of every run's final learners on the baselines' episodes.
 A figure whose data the runs lack (network-only runs have no epochs) is skipped with a
 line saying so, never an error. A "config" is a sweep label: one line per config, the
 band across its seeds.
@@ -19,11 +24,13 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+import yaml
 
 from cosim.analytics import expand
 from cosim.configload import ConfigError
 from cosim.outputs import write_text
 from cosim.results import Sweep, age_counts, age_stats, ccdf_from_counts, load
+from cosim.variance import variance_table
 
 AGENT = 0
 """The paper's agent 1 (agents are 0-indexed in the data)."""
@@ -32,6 +39,8 @@ OVER = 500
 SNAPSHOT_STEPS = 3000
 """Steps shown in the AoI snapshot (the last ones of the run)."""
 MAX_WINDOW = 25
+PLATEAU = 2 / 3
+"""The variance measures read the epochs from this fraction of the run on."""
 
 
 class Skip(Exception):
@@ -47,11 +56,22 @@ class Data:
     runs: pd.DataFrame
     ages: dict[str, np.ndarray] = field(default_factory=dict)
     """Per label: policy-age counts pooled over receivers, origins and seeds."""
+    baselines: pd.DataFrame = field(default_factory=pd.DataFrame)
+    """One row per task group x baseline: group, labels, baseline, reward, std, episodes."""
+    posthoc: pd.Series = field(default_factory=lambda: pd.Series(dtype=float))
+    """Per run id: the post-hoc noise-free evaluation of its final learners."""
 
     @property
     def labels(self) -> list[str]:
         present = set(self.runs["label"]) if len(self.runs) else set()
         return [lb for lb in self.sweep.labels if lb in present]
+
+    @property
+    def plateau_start(self) -> int:
+        """First epoch of the plateau the variance measures read."""
+        if self.epochs.empty:
+            return 0
+        return int(self.epochs["epoch"].max() * PLATEAU)
 
     @property
     def window(self) -> int:
@@ -71,6 +91,54 @@ def gather(sw: Sweep) -> Data:
         n = max(len(prev), len(c))
         data.ages[e.label] = np.pad(prev, (0, n - len(prev))) + np.pad(c, (0, n - len(c)))
     return data
+
+
+def _task_key(config: dict[str, Any]) -> str | None:
+    """What a fixed policy's reward depends on: the task config minus its observation."""
+    task = config.get("task")
+    if not isinstance(task, dict):
+        return None
+    return yaml.safe_dump({k: v for k, v in task.items() if k != "observation"}, sort_keys=True)
+
+
+def gather_baselines(sw: Sweep, episodes: int) -> pd.DataFrame:
+    """Baselines of every distinct task of the finished runs (see :mod:`cosim.evaluation`)."""
+    from cosim.evaluation import measure_baselines
+    from cosim.scenario import scenario_from_dict
+
+    groups: dict[str, tuple[Any, list[str]]] = {}
+    for e, run in sw.runs():
+        key = _task_key(run.config)
+        if key is None:
+            continue
+        if key not in groups:
+            groups[key] = (scenario_from_dict(run.config).task, [])
+        if e.label not in groups[key][1]:
+            groups[key][1].append(e.label)
+    rows = []
+    for g, (task_cfg, labels) in enumerate(groups.values()):
+        for name, m in measure_baselines(task_cfg, episodes).items():
+            rows.append(
+                {
+                    "group": g,
+                    "labels": ";".join(labels),
+                    "baseline": name,
+                    "reward": m["reward"],
+                    "std": m["std"],
+                    "episodes": m["episodes"],
+                    "action": ", ".join(f"{v:.3g}" for v in m.get("action", [])),
+                }
+            )
+    return pd.DataFrame(rows)
+
+
+def gather_posthoc(sw: Sweep, episodes: int) -> pd.Series:
+    """Per run: its final learners' noise-free reward on the baselines' episodes."""
+    out = {}
+    for e, run in sw.runs():
+        if (run.path / "learners.pt").is_file():
+            out[e.id] = run.evaluate(episodes)
+    return pd.Series(out, dtype=float)
 
 
 # ---------------------------------------------------------------------------- the table
@@ -105,12 +173,15 @@ def summary_table(d: Data) -> pd.DataFrame:
         row: dict[str, Any] = {"label": label, "n_seeds": len(ids)}
         for key in d.sweep.keys:
             row[key] = runs.loc[ids[0], key]
+        ph = d.posthoc.reindex(ids).dropna()
         row.update(
             {
                 "final_train_reward": tr.mean() if len(tr) else np.nan,
                 "final_train_reward_std": tr.std(ddof=1) if len(tr) > 1 else np.nan,
                 "final_eval_reward": ev.mean() if len(ev) else np.nan,
                 "final_eval_reward_std": ev.std(ddof=1) if len(ev) > 1 else np.nan,
+                "posthoc_eval_reward": ph.mean() if len(ph) else np.nan,
+                "posthoc_eval_reward_std": ph.std(ddof=1) if len(ph) > 1 else np.nan,
                 "policy_aoi_mean": ages["mean"],
                 f"p_policy_aoi_gt_{OVER}": ages["p_over"],
                 "availability": runs.loc[ids, "availability"].mean(),
@@ -133,11 +204,13 @@ def _pm(mean: float, std: float, fmt: str) -> str:
 
 
 def markdown_table(t: pd.DataFrame) -> list[str]:
+    posthoc = "posthoc_eval_reward" in t and t["posthoc_eval_reward"].notna().any()
     head = [
         "config",
         "seeds",
         "final train reward",
         "final eval reward",
+        *(["post-hoc eval reward"] if posthoc else []),
         "mean policy AoI",
         f"P(AoI > {OVER})",
         "availability",
@@ -151,12 +224,40 @@ def markdown_table(t: pd.DataFrame) -> list[str]:
             str(r["n_seeds"]),
             _pm(r["final_train_reward"], r["final_train_reward_std"], ".4f"),
             _pm(r["final_eval_reward"], r["final_eval_reward_std"], ".4f"),
+            *(
+                [_pm(r["posthoc_eval_reward"], r["posthoc_eval_reward_std"], ".4f")]
+                if posthoc
+                else []
+            ),
             _num(r["policy_aoi_mean"], ".1f"),
             _num(r[f"p_policy_aoi_gt_{OVER}"], ".4f"),
             _num(r["availability"], ".3f"),
             _num(r["wall_s"], ".2f"),
             _num(r["steps_per_s"], ".1f"),
         ]
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
+def baselines_markdown(b: pd.DataFrame) -> list[str]:
+    many = b["group"].nunique() > 1
+    head = ["configs" if many else None, "baseline", "reward per step", "episodes", "action"]
+    head = [h for h in head if h is not None]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in b.to_dict("records"):
+        cells = [r["labels"].replace(";", ", ")] if many else []
+        cells += [r["baseline"], _pm(r["reward"], r["std"], ".4f"), str(r["episodes"]), r["action"]]
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
+def variance_markdown(v: pd.DataFrame) -> list[str]:
+    head = ["config", "across-seed std", "within-seed std", "smoothed band std", "final std"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in v.to_dict("records"):
+        cells = [r["label"].replace("|", "\\|")]
+        cells += [_num(r[k], ".4f") for k in ("across_seed_std", "within_seed_std", "band_std")]
+        cells.append(_num(r["final_std"], ".4f"))
         lines.append("| " + " | ".join(cells) + " |")
     return lines
 
@@ -188,6 +289,23 @@ def _band(d: Data, col: str, smooth: int) -> dict[str, tuple[np.ndarray, np.ndar
     return out
 
 
+_BASELINE_STYLES = {
+    "random": ":",
+    "stand still": "--",
+    "best constant": "-.",
+    "nearest landmark": (0, (5, 1, 1, 1, 1, 1)),
+}
+
+
+def _plot_baselines(ax: Any, b: pd.DataFrame) -> None:
+    """Each baseline as a grey horizontal line (one set per task group)."""
+    many = b["group"].nunique() > 1
+    for r in b.to_dict("records"):
+        name = r["baseline"] + (f" ({r['labels'].replace(';', ', ')})" if many else "")
+        style = _BASELINE_STYLES.get(r["baseline"], "--")
+        ax.axhline(r["reward"], color="0.35", lw=1.0, ls=style, label=name)
+
+
 def _plot_band(d: Data, col: str, smooth: int, path: Path, ylabel: str) -> None:
     curves = _band(d, col, smooth)
     if not curves:
@@ -196,6 +314,8 @@ def _plot_band(d: Data, col: str, smooth: int, path: Path, ylabel: str) -> None:
     for label, (x, m, s) in curves.items():
         (line,) = ax[0, 0].plot(x, m, label=label, lw=1.2)
         ax[0, 0].fill_between(x, m - s, m + s, color=line.get_color(), alpha=0.2, lw=0)
+    if not d.baselines.empty:
+        _plot_baselines(ax[0, 0], d.baselines)
     ax[0, 0].set(xlabel="epoch", ylabel=ylabel)
     ax[0, 0].legend(fontsize="small")
     _save(fig, path)
@@ -208,6 +328,7 @@ def fig_reward(d: Data, path: Path) -> str:
     return (
         f"Train reward per epoch: mean over seeds, band ± 1 std over seeds; each seed "
         f"smoothed by a rolling mean over {d.window} epochs."
+        + (" Grey lines: the baselines (noise-free)." if not d.baselines.empty else "")
     )
 
 
@@ -215,7 +336,9 @@ def fig_eval(d: Data, path: Path) -> str:
     if d.epochs.empty or "eval_reward" not in d.epochs or d.epochs["eval_reward"].isna().all():
         raise Skip("no run has evaluations in epochs.parquet (train.eval_every = 0 or no epochs)")
     _plot_band(d, "eval_reward", 1, path, "noise-free eval reward per step")
-    return "Eval reward at each evaluation: mean over seeds, band ± 1 std, not smoothed."
+    return "Eval reward at each evaluation: mean over seeds, band ± 1 std, not smoothed." + (
+        " Grey lines: the baselines." if not d.baselines.empty else ""
+    )
 
 
 def fig_aoi_snapshot(d: Data, path: Path) -> str:
@@ -313,13 +436,27 @@ FIGURES: list[tuple[str, str, Callable[[Data, Path], str]]] = [
 
 
 # ---------------------------------------------------------------------------- the report
-def write_report(path: Path, out: Path | None = None) -> Path:
-    """Figures, report.md, summary.csv and runs.csv for the run or sweep at ``path``."""
+def write_report(
+    path: Path,
+    out: Path | None = None,
+    *,
+    baseline_episodes: int = 0,
+    eval_episodes: int = 0,
+) -> Path:
+    """Figures, report.md, summary.csv and runs.csv for the run or sweep at ``path``;
+    ``baseline_episodes`` > 0 scores the baselines on that many episodes,
+    ``eval_episodes`` > 0 evaluates every run's final learners on as many."""
     res = load(path)
     sw = res if isinstance(res, Sweep) else Sweep.of_run(res)
     d = gather(sw)
     if d.runs.empty:
         raise ConfigError(str(path), "has no finished runs yet")
+    if baseline_episodes > 0 and not d.epochs.empty:
+        d.baselines = gather_baselines(sw, baseline_episodes)
+    if eval_episodes > 0:
+        d.posthoc = gather_posthoc(sw, eval_episodes)
+        if not d.posthoc.empty:
+            d.runs["posthoc_eval_reward"] = d.runs["run"].map(d.posthoc)
     out = Path(out) if out is not None else Path(path) / "report"
     out.mkdir(parents=True, exist_ok=True)
     table = summary_table(d)
@@ -334,7 +471,17 @@ def write_report(path: Path, out: Path | None = None) -> Path:
     if sw.missing:
         ids = ", ".join(f"{e.id} ({e.status})" for e in sw.missing)
         lines.append(f"Not finished, left out: {ids}.")
-    lines += ["", "## Summary", "", *markdown_table(table), "", _notes(d), "", "## Figures", ""]
+    lines += ["", "## Summary", "", *markdown_table(table), "", _notes(d), ""]
+    if not d.baselines.empty:
+        write_text(out / "baselines.csv", d.baselines.to_csv(index=False))
+        lines += ["## Baselines", "", *baselines_markdown(d.baselines), "", _BASELINE_NOTE, ""]
+    if not d.epochs.empty:
+        learning = [lb for lb in d.labels if lb in set(d.epochs["label"])]
+        var = variance_table(d.epochs, d.window, d.plateau_start, learning)
+        write_text(out / "variance.csv", var.to_csv(index=False))
+        lines += ["## Training variance", "", *variance_markdown(var), ""]
+        lines += [_variance_note(d), ""]
+    lines += ["## Figures", ""]
     for name, title, draw in FIGURES:
         try:
             caption = draw(d, out / f"{name}.png")
@@ -347,11 +494,37 @@ def write_report(path: Path, out: Path | None = None) -> Path:
     return out
 
 
+_BASELINE_NOTE = (
+    "Fixed policies scored noise-free on the runs' task (one set per task; the "
+    "observation layout does not change them), every baseline on the same episodes, "
+    "mean ± std over episodes. random: uniform actions; stand still: the constant action "
+    "(0.001, 0); best constant: the best of a grid of constant actions; nearest landmark: "
+    "every agent heads for its closest landmark (spread tasks). See cosim/evaluation.py."
+)
+
+
+def _variance_note(d: Data) -> str:
+    return (
+        f"Over the plateau, epochs {d.plateau_start} on, of the train reward: across-seed "
+        f"std: std over seeds of the unsmoothed reward at each epoch, averaged over epochs; "
+        f"within-seed std: std of each seed's reward around its centred {d.window}-epoch "
+        f"rolling mean, averaged over seeds; smoothed band std: std over seeds of the "
+        f"{d.window}-epoch trailing means (the figures' band); final std: std over seeds of "
+        f"each seed's plateau mean. See cosim/variance.py."
+    )
+
+
 def _notes(d: Data) -> str:
     rewards = (
         f"Final train reward: each seed's mean train reward over its last {d.window} epochs, "
         f"then mean ± std over seeds. Final eval reward: each run's final noise-free "
         f"evaluation, mean ± std over seeds. "
+        + (
+            "Post-hoc eval reward: each run's final learners evaluated noise-free on the "
+            "baselines' episodes, mean ± std over seeds. "
+            if not d.posthoc.empty
+            else ""
+        )
         if not d.epochs.empty
         else "No run has epochs (network-only runs): no rewards. "
     )

@@ -116,6 +116,22 @@ class Run:
         ln.load_state_dict(torch.load(path, weights_only=True))
         return ln
 
+    def evaluate(self, episodes: int, seed: int = 0) -> float:
+        """Mean per-step reward of the trained learners over ``episodes`` noise-free
+        episodes, on the same episodes the baselines are scored on
+        (:func:`cosim.evaluation.baseline_rng`)."""
+        from cosim.evaluation import baseline_rng, episode_rewards
+        from cosim.scenario import scenario_from_dict
+        from cosim.tasks import build_task
+
+        task = build_task(scenario_from_dict(self.config).task)
+        try:
+            return float(
+                episode_rewards(task, self.learners(), episodes, baseline_rng(seed)).mean()
+            )
+        finally:
+            task.close()
+
     def availability(self) -> list[float]:
         """Fraction of steps whose global tuple is complete, per agent."""
         return [float(a["fraction"]) for a in self.summary.get("availability", [])]

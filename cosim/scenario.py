@@ -191,6 +191,7 @@ def scenario_from_dict(data: Any) -> Scenario:
                 )
     _check_network(base.network, traffic)
     _check_implemented(base.network, task, learner)
+    _check_scripted(task, learner)
     _check_engine(base, traffic)
     if task is not None:
         task_n = getattr(task, "n_agents", None)
@@ -241,6 +242,34 @@ def _check_engine(base: Scenario, traffic: TrafficConfig | None) -> None:
     )
     if reason is not None:
         raise ConfigError("network.engine", f"the compiled engine cannot run {reason}")
+
+
+def _check_scripted(task: Any, learner: Any) -> None:
+    """A scripted nearest-landmark policy must read the landmarks where the task puts them."""
+    from cosim.tasks.spread import SpreadConfig
+    from learners.scripted import ScriptedConfig
+
+    if not (isinstance(learner, ScriptedConfig) and learner.policy == "nearest_landmark"):
+        return
+    if not isinstance(task, SpreadConfig):
+        return  # another task: the learner's own size check is all we can do
+    col = task.column_of("landmarks")
+    if col is None:
+        raise ConfigError(
+            "learner.policy",
+            f"nearest_landmark reads the landmarks from the local state, but "
+            f"task.observation {list(task.observation)} has no 'landmarks'",
+        )
+    if learner.landmark_offset != col:
+        raise ConfigError(
+            "learner.landmark_offset",
+            f"task.observation puts the landmarks at column {col}, got {learner.landmark_offset}",
+        )
+    if learner.n_landmarks != task.n_landmarks:
+        raise ConfigError(
+            "learner.n_landmarks",
+            f"the task has {task.n_landmarks} landmarks, got {learner.n_landmarks}",
+        )
 
 
 def _check_implemented(net: NetworkConfig, task: Any, learner: Any) -> None:

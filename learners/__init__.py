@@ -1,4 +1,4 @@
-"""Multi-agent learners: 3DPG, MADDPG, independent DDPG and a random baseline.
+"""Multi-agent learners: 3DPG, MADDPG, independent DDPG, and random and scripted baselines.
 
 All D agents of a run live in one :class:`Learners` object whose tensors carry a leading
 agent axis (see :mod:`learners.base`). Build one with :func:`build_learners`; configs are
@@ -21,6 +21,7 @@ from .config import (
 from .ddpg import Ddpg, DdpgConfig
 from .maddpg import Maddpg, MaddpgConfig
 from .random_learner import RandomConfig, RandomLearners
+from .scripted import ScriptedConfig, ScriptedLearners
 from .three_dpg import ThreeDpg, ThreeDpgConfig
 
 __all__ = [
@@ -37,6 +38,8 @@ __all__ = [
     "OptimizerConfig",
     "RandomConfig",
     "RandomLearners",
+    "ScriptedConfig",
+    "ScriptedLearners",
     "ThreeDpg",
     "ThreeDpgConfig",
     "build_learners",

@@ -6,7 +6,8 @@ element) and ``"choices"`` for strings. ``__post_init__`` checks types, bounds a
 generically, then runs the class's cross-field ``_check``. Every problem is reported as
 ``ValueError("<field_name>: <problem>")`` so a loader can prefix the dotted path.
 
-Only simple field types are used (int, float, bool, str, ``tuple[int, ...]``, nested config
+Only simple field types are used (int, float, bool, str, ``tuple[int, ...]``,
+``tuple[float, ...]``, nested config
 dataclasses, ``Optional`` of those) so that a generic YAML loader can build them from dicts.
 The kind-specific configs live beside the learner they build (``three_dpg.py``, ...); they
 register themselves in :attr:`LearnerConfig.registry` under their lower-case ``KIND``.
@@ -92,14 +93,20 @@ def _coerce(name: str, value: Any, tp: Any) -> Any:
         return value
     if typing.get_origin(inner) is tuple:
         args = typing.get_args(inner)
-        if len(args) != 2 or args[1] is not Ellipsis or args[0] is not int:
-            raise TypeError(f"{name}: only tuple[int, ...] is supported, not {inner!r}")
+        if len(args) != 2 or args[1] is not Ellipsis or args[0] not in (int, float):
+            raise TypeError(f"{name}: only tuple[int | float, ...] is supported, not {inner!r}")
+        elem = args[0].__name__
         if not isinstance(value, (tuple, list)):
-            raise ValueError(f"{name}: expected a sequence of int, got {_describe(value)}")
+            raise ValueError(f"{name}: expected a sequence of {elem}, got {_describe(value)}")
         for v in value:
-            if isinstance(v, bool) or not isinstance(v, int):
-                raise ValueError(f"{name}: expected a sequence of int, got element {_describe(v)}")
-        return tuple(value)
+            ok = isinstance(v, int) if args[0] is int else isinstance(v, (int, float))
+            if isinstance(v, bool) or not ok:
+                raise ValueError(
+                    f"{name}: expected a sequence of {elem}, got element {_describe(v)}"
+                )
+            if args[0] is float and not math.isfinite(v):
+                raise ValueError(f"{name}: elements must be finite, got {v!r}")
+        return tuple(value) if args[0] is int else tuple(float(v) for v in value)
     if isinstance(inner, type) and dataclasses.is_dataclass(inner):
         if isinstance(value, inner):
             return value

@@ -2,13 +2,15 @@
 
 Keeps the same replay bookkeeping as the learning kinds (so data-age analytics work
 unchanged) but never trains; its "policy" is empty (0 parameters).
+:class:`FixedPolicyLearners` holds what every such non-learning kind shares (the scripted
+policies of :mod:`learners.scripted` too).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import ClassVar
 
 import numpy as np
 import torch
@@ -16,7 +18,7 @@ import torch
 from .base import Learners
 from .config import LearnerConfig
 
-__all__ = ["RandomConfig", "RandomLearners"]
+__all__ = ["FixedPolicyLearners", "RandomConfig", "RandomLearners"]
 
 
 @dataclass(frozen=True)
@@ -26,23 +28,18 @@ class RandomConfig(LearnerConfig):
     KIND: ClassVar[str] = "random"
 
 
-class RandomLearners(Learners):
-    """Agents that act uniformly at random and do not learn."""
+class FixedPolicyLearners(Learners):
+    """Agents whose policy is fixed: no parameters to exchange, nothing to train."""
 
-    CONFIG = RandomConfig
+    def _check_states(self, local_states: Sequence[np.ndarray]) -> None:
+        if len(local_states) != self.n_agents:
+            raise ValueError(
+                f"local_states: expected {self.n_agents} arrays, got {len(local_states)}"
+            )
 
     def n_policy_params(self, agent: int) -> int:
         self._check_agent("agent", agent)
         return 0
-
-    def act(self, local_states: Sequence[np.ndarray], explore: bool) -> list[np.ndarray]:
-        """Uniform actions whatever ``explore`` says (there is nothing else to do)."""
-        d = self.n_agents
-        if len(local_states) != d:
-            raise ValueError(f"local_states: expected {d} arrays, got {len(local_states)}")
-        u = torch.rand(d, self.max_act, generator=self.gen_noise, device=self.device)
-        out = (u * 2.0 - 1.0).to("cpu").numpy()
-        return [out[i, : self.act_dims[i]].copy() for i in range(d)]
 
     def policy_params(self, agent: int) -> np.ndarray:
         self._check_agent("agent", agent)
@@ -64,5 +61,16 @@ class RandomLearners(Learners):
     def train_step(self) -> dict[str, float]:
         return {}
 
-    def state_dict(self) -> dict[str, Any]:
-        return super().state_dict()
+
+class RandomLearners(FixedPolicyLearners):
+    """Agents that act uniformly at random and do not learn."""
+
+    CONFIG = RandomConfig
+
+    def act(self, local_states: Sequence[np.ndarray], explore: bool) -> list[np.ndarray]:
+        """Uniform actions whatever ``explore`` says (there is nothing else to do)."""
+        self._check_states(local_states)
+        d = self.n_agents
+        u = torch.rand(d, self.max_act, generator=self.gen_noise, device=self.device)
+        out = (u * 2.0 - 1.0).to("cpu").numpy()
+        return [out[i, : self.act_dims[i]].copy() for i in range(d)]

@@ -58,3 +58,38 @@ def test_reset_restarts_at_mu_and_none_is_zero() -> None:
     assert torch.all(noise.x == 0.2)
     quiet = Exploration(ExplorationConfig(kind="none"), (3,))
     assert torch.all(quiet.sample(gen) == 0)
+
+
+@pytest.mark.parametrize("when", ["epoch", "never"])
+def test_reset_restarts_the_process_only_when_asked(when: str) -> None:
+    cfg = ExplorationConfig(reset=when, mu=0.2)
+    noise = Exploration(cfg, (3, 2))
+    gen = torch.Generator().manual_seed(0)
+    for _ in range(50):
+        noise.sample(gen)
+    before = noise.x.clone()
+    assert not torch.allclose(before, torch.full((3, 2), 0.2))
+    noise.reset()
+    expected = torch.full((3, 2), 0.2) if when == "epoch" else before
+    assert torch.equal(noise.x, expected)
+
+
+def test_a_never_reset_process_reaches_its_stationary_spread_across_epochs() -> None:
+    """25-step epochs: restarted, the std stays near the 25-step value (0.125 for the
+    defaults); left running it grows to the stationary 0.56."""
+    gen = torch.Generator().manual_seed(1)
+    spread = {}
+    for when in ("epoch", "never"):
+        cfg = ExplorationConfig(reset=when)
+        noise = Exploration(cfg, (4000,))
+        for _epoch in range(120):
+            noise.reset()
+            for _ in range(25):
+                x = noise.sample(gen)
+        spread[when] = x.std().item()
+    assert spread["epoch"] == pytest.approx(
+        math.sqrt(ou_variance(ExplorationConfig(), 25)), rel=0.05
+    )
+    want = math.sqrt(ou_variance(ExplorationConfig(), 120 * 25))
+    assert spread["never"] == pytest.approx(want, rel=0.05)
+    assert spread["never"] > 3 * spread["epoch"]

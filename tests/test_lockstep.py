@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 from typing import Any
@@ -229,3 +230,63 @@ def test_resume_after_kill_equals_uninterrupted(tmp_path: Path) -> None:
     assert torch.equal(full["replay"]["data"], cut["replay"]["data"])
     with pytest.raises(ConfigError, match="holds a finished run"):
         run_learning(sc, tmp_path / "cut", resume=True, progress=False)
+
+
+def _epoch_start_noise(ls: Lockstep) -> list[Any]:
+    """Record the exploration state right after every epoch start's reset."""
+    seen: list[Any] = []
+    inner = ls.learners.reset_noise
+
+    def reset_noise() -> None:
+        inner()
+        seen.append(ls.learners.noise.x.clone())  # type: ignore[attr-defined]
+
+    ls.learners.reset_noise = reset_noise  # type: ignore[method-assign]
+    return seen
+
+
+@pytest.mark.parametrize("when", ["epoch", "never"])
+def test_exploration_reset_at_epoch_starts(when: str) -> None:
+    sc = scenario(
+        {"kind": "ideal"},
+        steps=75,
+        learner={"kind": "3dpg", **SMALL_LEARNER, "exploration": {"reset": when}},
+    )
+    ls = Lockstep(sc)
+    seen = _epoch_start_noise(ls)
+    ls.run(progress=False)
+    assert len(seen) == 3
+    assert not seen[0].any()  # the process starts at mu = 0 either way
+    for x in seen[1:]:
+        assert (not x.any()) if when == "epoch" else bool(x.abs().min() > 0)
+
+
+def test_never_reset_noise_continues_across_a_checkpoint(tmp_path: Path) -> None:
+    sc = scenario(
+        {"kind": "ideal"},
+        steps=200,
+        learner={"kind": "3dpg", **SMALL_LEARNER, "exploration": {"reset": "never"}},
+        train=LEARN_CKPT,
+    )
+    run_learning(sc, tmp_path / "full", progress=False)
+    crash_at(sc, tmp_path / "cut", 160)
+    import torch
+
+    blob = torch.load(tmp_path / "cut" / "checkpoint.pt", weights_only=True)
+    assert blob["learners"]["noise"]["x"].abs().min() > 0  # saved mid-process, not at mu
+    run_learning(sc, tmp_path / "cut", resume=True, progress=False)
+    pd.testing.assert_frame_equal(
+        pd.read_parquet(tmp_path / "full" / "epochs.parquet"),
+        pd.read_parquet(tmp_path / "cut" / "epochs.parquet"),
+    )
+    # and the setting matters: the same run with epoch resets acts differently
+    other = dataclasses.replace(
+        sc,
+        learner=dataclasses.replace(
+            sc.learner, exploration=dataclasses.replace(sc.learner.exploration, reset="epoch")
+        ),
+    )
+    run_learning(other, tmp_path / "epoch", progress=False)
+    a = pd.read_parquet(tmp_path / "full" / "epochs.parquet")["reward"]
+    b = pd.read_parquet(tmp_path / "epoch" / "epochs.parquet")["reward"]
+    assert a.iloc[0] == b.iloc[0] and not a.equals(b)

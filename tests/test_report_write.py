@@ -171,3 +171,63 @@ def test_cli_report_on_a_directory_that_is_not_a_run(tmp_path: Path) -> None:
         f"error: {tmp_path}: is an unfinished run (no summary.json); run it again"
     ]
     assert not (tmp_path / "report").exists()
+
+
+def test_baselines_variance_and_posthoc_evaluation(
+    report: tuple[Path, Path], tmp_path: Path
+) -> None:
+    from cosim.evaluation import baseline_rng
+    from cosim.tasks.spread import SpreadConfig, SpreadTask
+
+    out, _ = report
+    rep = write_report(out, tmp_path / "b", baseline_episodes=40, eval_episodes=6)
+    b = pd.read_csv(rep / "baselines.csv").set_index("baseline")
+    assert list(b.index) == ["random", "stand still", "nearest landmark", "best constant"]
+    assert (b["episodes"] == 40).all() and b["group"].nunique() == 1
+    # stand still, scored by hand on the same episodes
+    task, rng, per_episode = SpreadTask(SpreadConfig()), baseline_rng(0), []
+    for _ in range(40):
+        task.reset(rng)
+        a = np.float32([0.001, 0.0])
+        per_episode.append(np.mean([task.step([a, a]).rewards.mean() for _ in range(25)]))
+    assert b.loc["stand still", "reward"] == pytest.approx(np.mean(per_episode), abs=1e-12)
+    assert b.loc["best constant", "reward"] >= b.loc["stand still", "reward"] - 1e-12
+    assert (
+        b.loc["random", "reward"]
+        < b.loc["nearest landmark", "reward"]
+        < b.loc["stand still", "reward"]
+    )
+    md = (rep / "report.md").read_text()
+    assert "## Baselines" in md and "| stand still |" in md
+    assert "Grey lines: the baselines" in md
+    # variance: one row per learning config, finite within-seed std
+    v = pd.read_csv(rep / "variance.csv")
+    assert list(v["label"]) == ["random"] and np.isfinite(v["within_seed_std"]).all()
+    assert "## Training variance" in md
+    # post-hoc: each run's learners on the baselines' first 6 episodes
+    runs = pd.read_csv(rep / "runs.csv").set_index("run")
+    learned = runs[runs["label"] == "random"]["posthoc_eval_reward"]
+    assert len(learned) == 2 and learned.between(0.05, 0.4).all()
+    summary = pd.read_csv(rep / "summary.csv").set_index("label")
+    assert summary.loc["random", "posthoc_eval_reward"] == pytest.approx(learned.mean())
+    assert "post-hoc eval reward" in md
+
+
+def test_baseline_lines_are_drawn_one_per_baseline() -> None:
+    from matplotlib.figure import Figure
+
+    from cosim.report import _plot_baselines
+
+    b = pd.DataFrame(
+        {
+            "group": [0, 0],
+            "labels": ["x", "x"],
+            "baseline": ["random", "stand still"],
+            "reward": [0.1, 0.5],
+        }
+    )
+    ax = Figure().subplots()
+    _plot_baselines(ax, b)
+    ys = sorted(line.get_ydata()[0] for line in ax.get_lines())
+    assert ys == [0.1, 0.5]
+    assert sorted(line.get_label() for line in ax.get_lines()) == ["random", "stand still"]

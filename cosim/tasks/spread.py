@@ -104,15 +104,25 @@ class SpreadConfig(TaskConfig):
         if self.obs_dim() < 1:
             raise ValueError(f"observation: {self.observation} is empty for one agent")
 
-    def obs_dim(self) -> int:
-        """Length of one agent's local state."""
-        sizes = {
+    def _sizes(self) -> dict[str, int]:
+        return {
             "landmarks": 2 * self.n_landmarks,
             "others": 2 * (self.n_agents - 1),
             "position": 2,
             "heading": 2,
         }
+
+    def obs_dim(self) -> int:
+        """Length of one agent's local state."""
+        sizes = self._sizes()
         return sum(sizes[c] for c in self.observation)
+
+    def column_of(self, component: str) -> int | None:
+        """First column of ``component`` in the local state (None: not observed)."""
+        if component not in self.observation:
+            return None
+        sizes = self._sizes()
+        return sum(sizes[c] for c in self.observation[: self.observation.index(component)])
 
     def build(self) -> SpreadTask:
         return SpreadTask(self)

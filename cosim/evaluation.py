@@ -1,0 +1,164 @@
+"""Noise-free evaluation of any learners on a task, and the baselines read beside them.
+
+``episode_rewards`` is the one evaluation loop: the lockstep's periodic evaluation, the
+baselines and the post-hoc evaluation of a finished run's learners all use it, so their
+numbers are measured the same way. The baselines are
+
+- ``random``: uniform actions (the ``random`` learner);
+- ``stand still``: the ``scripted`` constant action (0.001, 0) (every heading stays +x);
+- ``best constant``: the best constant action over a grid of sizes and two directions;
+- ``nearest landmark``: the ``scripted`` greedy rule (spread tasks only).
+
+They share their episodes: every policy is scored on the same draws of agents and
+landmarks (``baseline_rng``), so differences between them are not sampling noise of the
+episodes. Fixed policies give the same reward with or without exploration, so a baseline
+line sits as well beside a train-reward curve as beside an eval-reward curve (``random``
+excepted only in that its eval and train draws differ, not its expectation).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "BASELINE_EPISODES",
+    "baseline_configs",
+    "baseline_rng",
+    "constant_grid",
+    "episode_rewards",
+    "measure_baselines",
+]
+
+BASELINE_EPISODES = 500
+"""Episodes per baseline in reports: the standard error of a mean is then about 0.005."""
+GRID_EPISODES = 50
+"""Episodes per candidate of the best-constant search (then re-scored on all episodes)."""
+STAND_STILL = (0.001, 0.0)
+
+
+def episode_rewards(
+    task: Any, learners: Any, episodes: int, rng: np.random.Generator
+) -> np.ndarray:
+    """Mean per-step reward of each of ``episodes`` noise-free episodes (``explore=False``)."""
+    out = np.empty(episodes, dtype=np.float64)
+    horizon = task.spec.horizon
+    for k in range(episodes):
+        states = task.reset(rng)
+        rs = []
+        for _t in range(horizon):
+            res = task.step(learners.act(states, explore=False))
+            rs.append(float(np.mean(res.rewards)))
+            states = res.next_states
+            if res.done:
+                break
+        out[k] = float(np.mean(rs))
+    return out
+
+
+def baseline_rng(seed: int) -> np.random.Generator:
+    """The episodes every baseline (and a post-hoc evaluation) is scored on."""
+    return np.random.default_rng([int(seed), 0xBA5E])
+
+
+def _score(task_cfg: Any, learner_cfg: Any, episodes: int, seed: int) -> np.ndarray:
+    from cosim.tasks import build_task
+    from learners import build_learners
+
+    task = build_task(task_cfg)
+    try:
+        ln = build_learners(learner_cfg, task.spec.obs_dims, task.spec.act_dims, seed)
+        return episode_rewards(task, ln, episodes, baseline_rng(seed))
+    finally:
+        task.close()
+
+
+def _greedy(task_cfg: Any) -> tuple[Any, Any] | None:
+    """(task, scripted nearest-landmark config) for a spread task, else None."""
+    from cosim.tasks.spread import AUTHORS_LAYOUT, SpreadConfig
+    from learners.scripted import ScriptedConfig
+
+    if not isinstance(task_cfg, SpreadConfig):
+        return None
+    if task_cfg.column_of("landmarks") is None:  # a fixed policy's reward ignores the layout
+        task_cfg = dataclasses.replace(task_cfg, observation=AUTHORS_LAYOUT + task_cfg.observation)
+    gain = 1.0 / task_cfg.max_displacement
+    cfg = ScriptedConfig(
+        policy="nearest_landmark",
+        n_landmarks=task_cfg.n_landmarks,
+        landmark_offset=int(task_cfg.column_of("landmarks") or 0),
+        gain=gain,
+    )
+    return task_cfg, cfg
+
+
+def constant_grid(act_dim: int = 2) -> list[tuple[float, ...]]:
+    """Candidate constant actions: 6 sizes along +x and along the +x+y diagonal.
+
+    Two directions suffice for tasks symmetric under the square's rotations and
+    reflections, as the spread task is (agents and landmarks uniform in the square).
+    """
+    out = []
+    for size in (0.001, 0.01, 0.03, 0.1, 0.3, 1.0):
+        for ang in (0.0, math.pi / 4):
+            a = [round(size * math.cos(ang), 12), round(size * math.sin(ang), 12)]
+            out.append(tuple(a + [0.0] * (act_dim - 2)) if act_dim >= 2 else (size,))
+    return list(dict.fromkeys(out))
+
+
+def baseline_configs(task_cfg: Any) -> dict[str, tuple[Any, Any]]:
+    """label -> (task config, learner config) of the fixed baselines of a task."""
+    from learners import RandomConfig
+    from learners.scripted import ScriptedConfig
+
+    task = task_cfg.build()
+    act_dim = max(task.spec.act_dims)
+    task.close()
+    still = STAND_STILL + (0.0,) * max(0, act_dim - 2) if act_dim >= 2 else STAND_STILL[:1]
+    out: dict[str, tuple[Any, Any]] = {
+        "random": (task_cfg, RandomConfig()),
+        "stand still": (task_cfg, ScriptedConfig(policy="constant", action=still)),
+    }
+    greedy = _greedy(task_cfg)
+    if greedy is not None:
+        out["nearest landmark"] = greedy
+    return out
+
+
+def measure_baselines(
+    task_cfg: Any,
+    episodes: int = BASELINE_EPISODES,
+    seed: int = 0,
+    grid_episodes: int = GRID_EPISODES,
+) -> dict[str, dict[str, Any]]:
+    """label -> {reward (mean per-step, over episodes), std (over episodes), episodes,
+    action (constant ones)} of every baseline of ``task_cfg``; ``grid_episodes = 0``
+    skips the best-constant search."""
+    from learners.scripted import ScriptedConfig
+
+    out: dict[str, dict[str, Any]] = {}
+    for label, (tcfg, lcfg) in baseline_configs(task_cfg).items():
+        r = _score(tcfg, lcfg, episodes, seed)
+        out[label] = {"reward": float(r.mean()), "std": float(r.std(ddof=1)), "episodes": episodes}
+        if isinstance(lcfg, ScriptedConfig) and lcfg.policy == "constant":
+            out[label]["action"] = list(lcfg.action)
+    if grid_episodes > 0:
+        task = task_cfg.build()
+        act_dim = max(task.spec.act_dims)
+        task.close()
+        scores = {
+            a: float(_score(task_cfg, ScriptedConfig(action=a), grid_episodes, seed).mean())
+            for a in constant_grid(act_dim)
+        }
+        best = max(scores, key=lambda a: scores[a])
+        r = _score(task_cfg, ScriptedConfig(action=best), episodes, seed)
+        out["best constant"] = {
+            "reward": float(r.mean()),
+            "std": float(r.std(ddof=1)),
+            "episodes": episodes,
+            "action": list(best),
+        }
+    return out

@@ -1,0 +1,102 @@
+"""Scripted policies: the baselines every learned number is read against.
+
+Two policies that do not learn, chosen because the spread task rewards them well or
+plainly (see ``cosim/tasks/spread.py``):
+
+- ``constant``: every agent repeats one action vector (agent i takes the first
+  ``act_dims[i]`` numbers of ``action``). The default (0.001, 0) barely moves and keeps
+  every heading at +x: on the coordination variant the angle factor is then 1, which a
+  "do-nothing convention" scores well above what the learners reach today.
+- ``nearest_landmark``: every agent heads for the landmark nearest to it, reading the
+  landmarks' relative positions from its local state (``n_landmarks`` (x, y) pairs from
+  column ``landmark_offset`` on; the spread task's default layout puts them first), with
+  ``action = clip(gain * (l - p), -1, 1)``; ``gain = 1 / max_displacement`` (10 for the
+  paper's task) stops exactly on a landmark within reach. A greedy rule that ignores
+  the other agents.
+
+Neither uses randomness or exploration noise. Like the random baseline they keep the
+replay bookkeeping (so data-age analytics work) and exchange empty policies.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+
+from .config import LearnerConfig, param
+from .random_learner import FixedPolicyLearners
+
+__all__ = ["ScriptedConfig", "ScriptedLearners"]
+
+
+@dataclass(frozen=True)
+class ScriptedConfig(LearnerConfig):
+    """A fixed, hand-written policy (see the module docstring)."""
+
+    KIND: ClassVar[str] = "scripted"
+
+    policy: str = param(
+        "constant",
+        doc="constant: repeat `action`; nearest_landmark: head for the closest landmark",
+        choices=("constant", "nearest_landmark"),
+    )
+    action: tuple[float, ...] = param(
+        (0.001, 0.0),
+        doc="the constant action (agent i takes its first act_dims[i] numbers), each in [-1, 1]",
+        ge=-1.0,
+        le=1.0,
+    )
+    n_landmarks: int = param(3, doc="nearest_landmark: landmark (x, y) pairs in the state", gt=0)
+    landmark_offset: int = param(
+        0, doc="nearest_landmark: column of the first landmark's x in the local state", ge=0
+    )
+    gain: float = param(10.0, doc="nearest_landmark: action = clip(gain * (l - p))", gt=0.0)
+
+    def _check(self) -> None:
+        if not self.action:
+            raise ValueError("action: needs at least one number")
+
+
+class ScriptedLearners(FixedPolicyLearners):
+    """Agents that follow :class:`ScriptedConfig`'s policy and do not learn."""
+
+    CONFIG = ScriptedConfig
+
+    def __init__(
+        self, cfg: ScriptedConfig, obs_dims: Sequence[int], act_dims: Sequence[int], seed: int
+    ) -> None:
+        super().__init__(cfg, obs_dims, act_dims, seed)
+        self.cfg: ScriptedConfig = cfg
+        if cfg.policy == "constant" and len(cfg.action) < self.max_act:
+            raise ValueError(
+                f"action: has {len(cfg.action)} numbers but an agent acts in {self.max_act}"
+            )
+        if cfg.policy == "nearest_landmark":
+            need = cfg.landmark_offset + 2 * cfg.n_landmarks
+            if min(self.obs_dims) < need:
+                raise ValueError(
+                    f"n_landmarks: {cfg.n_landmarks} landmarks from column "
+                    f"{cfg.landmark_offset} need {need} state numbers, an agent has "
+                    f"{min(self.obs_dims)}"
+                )
+            if min(self.act_dims) < 2:
+                raise ValueError("policy: nearest_landmark needs 2 action numbers per agent")
+        self._constant = np.asarray(cfg.action, dtype=np.float32)
+
+    def act(self, local_states: Sequence[np.ndarray], explore: bool) -> list[np.ndarray]:
+        """The scripted action of every agent; ``explore`` changes nothing."""
+        self._check_states(local_states)
+        if self.cfg.policy == "constant":
+            return [self._constant[:dim].copy() for dim in self.act_dims]
+        cfg, out = self.cfg, []
+        lo = cfg.landmark_offset
+        for s, dim in zip(local_states, self.act_dims, strict=True):
+            rel = np.asarray(s, dtype=np.float64)[lo : lo + 2 * cfg.n_landmarks].reshape(-1, 2)
+            near = rel[int(np.argmin(np.einsum("ij,ij->i", rel, rel)))]
+            a = np.zeros(dim, dtype=np.float32)
+            a[:2] = np.clip(cfg.gain * near, -1.0, 1.0)
+            out.append(a)
+        return out
