@@ -115,6 +115,7 @@ class ActorCriticLearners(Learners):
             n_back=d,
             grads=self.actor_opt.grad,
             out=self.scratch[self._tower_base : self._zero].view(n_towers, b, amax),
+            keep_pre=cfg.actor_preact_reg > 0,
         )
         self._critic_pass = MlpPass(
             self.critic_layout,
@@ -406,7 +407,21 @@ class ActorCriticLearners(Learners):
             dq = torch.tensor([x * 2.0 / b for x in m], device=self.device).view(d, 1, 1)
             tau = torch.tensor([x * cfg.tau for x in m], device=self.device)
             grad_q = torch.tensor([-x / b for x in m], device=self.device).view(d, 1, 1)
-            hit = (dq, grad_q.expand(d, b, 1).contiguous(), tau.view(d, 1), tau.view(d, 1, 1))
+            # d/dz of c * mean over the batch and the agent's own action numbers of z^2
+            # (zero on the padded outputs of agents with fewer actions)
+            c, amax = cfg.actor_preact_reg, self.max_act
+            reg = [
+                [x * 2.0 * c / (b * a) if k < a else 0.0 for k in range(amax)]
+                for x, a in zip(m, self.act_dims, strict=True)
+            ]
+            reg_t = torch.tensor(reg, device=self.device).view(d, 1, amax)
+            hit = (
+                dq,
+                grad_q.expand(d, b, 1).contiguous(),
+                tau.view(d, 1),
+                tau.view(d, 1, 1),
+                reg_t,
+            )
             self._coef_cache[key] = hit
         return hit
 
@@ -414,7 +429,7 @@ class ActorCriticLearners(Learners):
         cfg, d, b = self.cfg, self.n_agents, self.cfg.batch_size
         lr_c = [critic_lr(cfg.optimizer, n) for n in self.critic_opt.steps]
         lr_a = [actor_lr(cfg.optimizer, n) for n in self.actor_opt.steps]
-        dq_scale, grad_q, tau_c, tau_a = self._coefs(mask)
+        dq_scale, grad_q, tau_c, tau_a, reg = self._coefs(mask)
         scratch, (x_tower, x_critic, x_actor, d_own) = self.scratch, self._flat_x
         tp, cp, ap = self._tower_pass, self._critic_pass, self._actor_pass
 
@@ -445,6 +460,8 @@ class ActorCriticLearners(Learners):
         ap.backward(grad_q)
         assert ap.dx is not None
         torch.index_select(ap.dx, 0, self._idx_own_grad, out=d_own)
+        if tp.pre is not None:
+            tp.pre_grad_scale = reg
         tp.backward(self._d_own)
         self.actor_opt.step(lr_a, mask)
 

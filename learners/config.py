@@ -297,6 +297,12 @@ class ActorCriticConfig(LearnerConfig):
     learning_starts: int = param(
         1280, doc="an agent trains once its replay holds this many tuples (10 x batch)", gt=0
     )
+    actor_preact_reg: float = param(
+        0.0,
+        doc="weight c of c * mean(z^2), z the actor's pre-tanh outputs, added to the actor "
+        "loss (openai/maddpg: 1e-3); 0: none, the authors' code",
+        ge=0.0,
+    )
     critic_state_columns: tuple[int, ...] | None = param(
         None,
         doc="columns of the global state the critic sees (None: all; the authors drop 2)",

@@ -258,6 +258,7 @@ class MlpPass:
         input_grad: bool = False,
         out: Tensor | None = None,
         like: MlpPass | None = None,
+        keep_pre: bool = False,
     ) -> None:
         t, sizes = weights.shape[0], layout.sizes
         dev = weights.device
@@ -309,6 +310,11 @@ class MlpPass:
         if self.dx is not None:
             self.dx[-1] = 0.0  # the pad source for gathers from dx
         self.dx_view = self.dx[:-1].view(n, batch, sizes[0]) if self.dx is not None else None
+        # the output activation's input, kept for a penalty on it (``pre_grad_scale``)
+        self.pre = torch.empty(t, batch, sizes[-1], device=dev) if keep_pre else None
+        self.pre_grad_scale: Tensor | None = None
+        """If set ([n_back, 1, 1 or out]): ``backward`` adds ``scale * pre`` to the gradient at the
+        output activation's input, the gradient of ``scale / 2 * sum(pre^2)``."""
 
     @property
     def out(self) -> Tensor:
@@ -322,6 +328,8 @@ class MlpPass:
             _activation(self.act, self.z[k - 1], self.h[k - 1])
             torch.baddbmm(self.b[k], self.h[k - 1], self.w[k], out=self.z[k])
         if self.out_act is not None:
+            if self.pre is not None:
+                self.pre.copy_(self.z[last])
             _activation(self.out_act, self.z[last], self.z[last])
         return self.z[last]
 
@@ -335,6 +343,8 @@ class MlpPass:
         last = self.n_layers - 1
         if self.out_act is not None:
             d = activation_backward(self.out_act, d, self.z_n[last], self.z_n[last])
+            if self.pre_grad_scale is not None and self.pre is not None:
+                d.addcmul_(self.pre[: self.n_back], self.pre_grad_scale)
         for k in range(last, -1, -1):
             if self.gw:
                 torch.bmm(self.inputs_t[k], d, out=self.gw[k])

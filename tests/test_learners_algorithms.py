@@ -149,6 +149,10 @@ class Reference:
                     parts.append(self.own_action(a, j))
             joint = torch.cat(parts, 1)
         loss = -self.q(critic_row, s, joint, i).mean()
+        c = ln.cfg.actor_preact_reg
+        if c > 0:  # c * mean of the squared pre-tanh outputs over the batch and own actions
+            pre = mlp(ln.actor_layout, phi, self.local(s, i), None)[:, : ln.act_dims[i]]
+            loss = loss + c * pre.square().mean()
         return torch.autograd.grad(loss, phi)[0]
 
 
@@ -171,6 +175,26 @@ def test_gradients_match_the_plain_reference(kind: str, obs: list[int], act: lis
         # the authors' order: the actor step sees the critic after its update, not before
         stale = ref.actor_grad(actors, critics[0, i], i)
         assert not torch.allclose(ln.actor_opt.grad[i], stale, rtol=1e-3, atol=1e-6)
+
+
+@pytest.mark.parametrize("kind", list(KINDS))
+def test_actor_preact_penalty_gradient_matches_the_reference(kind: str) -> None:
+    obs, act = [2, 4, 3], [1, 2, 2]
+    # outputs far into the tanh's flat part, where the penalty is what moves them
+    ln = make(KINDS[kind], obs, act, actor_preact_reg=0.3)
+    with torch.no_grad():
+        ln.actors[:, :, :, -ln.actor_layout.sizes[-1] :] += 2.0
+    ref = Reference(ln, kind)
+    actors = ln.actors.clone()
+    ln.train_step()
+    plain = make(KINDS[kind], obs, act)
+    with torch.no_grad():
+        plain.actors[:, :, :, -plain.actor_layout.sizes[-1] :] += 2.0
+    plain.train_step()
+    for i in range(ln.n_agents):
+        ga = ref.actor_grad(actors, ln.critics[0, i], i)
+        assert torch.allclose(ln.actor_opt.grad[i], ga, rtol=1e-4, atol=1e-6), (kind, i)
+        assert not torch.allclose(ln.actor_opt.grad[i], plain.actor_opt.grad[i], atol=1e-4)
 
 
 @pytest.mark.parametrize("kind", ["3dpg", "maddpg"])
