@@ -1,4 +1,4 @@
-"""Command line: ``cosim run | validate | check | bench | sweep | report``.
+"""Command line: ``cosim run | validate | check | bench | sweep | report | diagnose``.
 
 User mistakes (bad scenario fields, missing files, a directory that is not a run) print
 one line ``error: <field>: <problem>`` and exit with code 2, without a traceback.
@@ -134,6 +134,21 @@ def cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_diagnose(args: argparse.Namespace) -> int:
+    from cosim.diagnose import diagnose_sweep
+
+    if args.episodes < 1:
+        raise ConfigError("--episodes", "must be >= 1")
+    table = diagnose_sweep(Path(args.dir), args.episodes)
+    if args.csv:
+        from cosim.outputs import write_text
+
+        write_text(Path(args.csv), table.to_csv(index=False))
+    shown = table.drop(columns=["run"]).set_index(["label", "seed"])
+    sys.stdout.write(shown.to_string(float_format=lambda v: f"{v:.3f}") + "\n")
+    return 0
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="cosim", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
@@ -204,6 +219,14 @@ def parser() -> argparse.ArgumentParser:
         help="evaluate every run's final learners on this many noise-free episodes (0: off)",
     )
     sp.set_defaults(func=cmd_report)
+
+    sp = sub.add_parser(
+        "diagnose", help="reward factors, action geometry and critic of spread-task learners"
+    )
+    sp.add_argument("dir", help="a run or sweep directory")
+    sp.add_argument("--episodes", type=int, default=100, help="noise-free episodes per run")
+    sp.add_argument("--csv", help="also write one row per run to this CSV file")
+    sp.set_defaults(func=cmd_diagnose)
     return p
 
 

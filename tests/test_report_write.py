@@ -231,3 +231,34 @@ def test_baseline_lines_are_drawn_one_per_baseline() -> None:
     ys = sorted(line.get_ydata()[0] for line in ax.get_lines())
     assert ys == [0.1, 0.5]
     assert sorted(line.get_label() for line in ax.get_lines()) == ["random", "stand still"]
+
+
+def test_diagnose_agrees_with_the_post_hoc_evaluation(tmp_path: Path) -> None:
+    from cosim.diagnose import diagnose_sweep
+    from cosim.results import load_run
+    from cosim.runner import run_to_dir
+    from cosim.scenario import scenario_from_dict
+
+    sc = scenario_from_dict(
+        {
+            "steps": 150,
+            "task": {"kind": "spread"},
+            "learner": {
+                "kind": "3dpg",
+                "critic": {"hidden": [32, 16]},
+                "batch_size": 16,
+                "learning_starts": 32,
+            },
+        }
+    )
+    run_to_dir(sc, tmp_path / "run", progress=False)
+    row = diagnose_sweep(tmp_path / "run", episodes=4).iloc[0]
+    assert row["reward"] == pytest.approx(load_run(tmp_path / "run").evaluate(4), abs=1e-12)
+    for key in ("coverage", "angle_factor", "saturated", "direction_R"):
+        assert 0.0 <= row[key] <= 1.0, key
+    assert 0.0 < row["tanh_slope"] <= 1.0 and row["action_norm"] <= 2**0.5 + 1e-6
+    assert np.isfinite(row["q"]) and np.isfinite(row["q_radial"]) and row["mc_return"] > 0
+    r = _cli("diagnose", str(tmp_path / "run"), "--episodes", "2")
+    assert r.returncode == 0 and "angle_factor" in r.stdout, r.stderr
+    r = _cli("diagnose", str(tmp_path / "run"), "--episodes", "0")
+    assert r.returncode == 2 and r.stderr.strip() == "error: --episodes: must be >= 1"

@@ -1,0 +1,131 @@
+"""``cosim diagnose DIR``: why a spread-task policy scores what it scores.
+
+For each finished run of a spread task with an actor-critic learner, the run's final
+learners act noise-free on the baselines' episodes (:func:`cosim.evaluation.baseline_rng`)
+and this module measures:
+
+- the two factors of the reward: ``coverage`` = mean exp(-mean closest distance) and
+  ``angle`` = mean angle between the agents' headings (rad), ``angle_factor`` = mean
+  exp(-angle);
+- the action geometry: mean ``|a|``, the fraction of action numbers at the tanh's flat
+  part (``saturated``: |a_k| > 0.99), the mean tanh slope ``1 - a_k^2`` (how much of the
+  critic's gradient reaches the actor's last layer), and how concentrated the action
+  directions are (``direction_R``: the mean resultant length over all agents and steps, 1
+  for one fixed direction) and their mean direction in degrees;
+- the critic's view: ``q`` = mean Q_i(s, mu(s)) at the first step of an episode beside
+  ``mc_return``, the discounted return the policy really collects from there (the 25
+  steps, then the last reward held, as the critic bootstraps through the horizon), and
+  ``q_radial``: the critic's derivative along a_i / |a_i| (negative: it wants smaller
+  moves).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from cosim.configload import ConfigError
+
+__all__ = ["diagnose_run", "diagnose_sweep"]
+
+SATURATED = 0.99
+
+
+def _q_and_grad(ln: Any, i: int, s: np.ndarray, a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Agent i's online critic at (s, a) [B] and its gradient in a [B, action_dim]."""
+    import torch
+
+    from learners.nets import mlp_forward
+
+    cols = list(ln.critic_state_cols)
+    x = np.concatenate([s[:, cols], a], axis=1).astype(np.float32)
+    pad = ln.critic_layout.sizes[0] - x.shape[1]
+    xt = torch.from_numpy(np.pad(x, ((0, 0), (0, pad)))).requires_grad_(True)
+    layers = ln.critic_layout.layers(ln.critics[0, i].detach()[None])
+    q = mlp_forward(layers, xt[None], ln.cfg.critic.activation, None).out[0, :, 0]
+    (g,) = torch.autograd.grad(q.sum(), xt)
+    return q.detach().numpy(), g.numpy()[:, len(cols) : len(cols) + a.shape[1]]
+
+
+def diagnose_run(run: Any, episodes: int = 100) -> dict[str, float]:
+    """The measures of the module docstring for one finished run."""
+    from cosim.evaluation import baseline_rng
+    from cosim.scenario import scenario_from_dict
+    from cosim.tasks.spread import SpreadConfig, coverage_distance, mean_pairwise_angle
+    from learners import ActorCriticLearners
+
+    sc = scenario_from_dict(run.config)
+    if not isinstance(sc.task, SpreadConfig):
+        raise ConfigError(str(run.path), "diagnose reads spread-task runs only")
+    ln = run.learners()
+    if not isinstance(ln, ActorCriticLearners) or not ln.GLOBAL_CRITIC:
+        raise ConfigError(
+            str(run.path), "diagnose needs an actor-critic learner with a global critic"
+        )
+    task = sc.task.build()
+    rng, gamma, horizon = baseline_rng(0), ln.cfg.gamma, task.spec.horizon
+    rewards, cover, angles, acts, states = [], [], [], [], []
+    for _ in range(episodes):
+        st = task.reset(rng)
+        for _t in range(horizon):
+            a = ln.act(st, explore=False)
+            states.append(np.concatenate(st))
+            acts.append(np.concatenate(a))
+            res = task.step(a)
+            rewards.append(float(res.rewards.mean()))
+            cover.append(math.exp(-coverage_distance(task.agents, task.landmarks)))
+            angles.append(mean_pairwise_angle(task.headings))
+            st = res.next_states
+    r = np.asarray(rewards).reshape(episodes, horizon)
+    s, a = np.asarray(states, np.float32), np.asarray(acts, np.float64)
+    d = ln.n_agents
+    per_agent = a.reshape(len(a), d, -1)[:, :, :2].reshape(-1, 2)
+    dirs = np.arctan2(per_agent[:, 1], per_agent[:, 0])
+    # the discounted return from each episode's first step, the last reward held after it
+    disc = gamma ** np.arange(horizon)
+    mc = r @ disc + gamma**horizon * r[:, -1] / (1 - gamma)
+    first = np.arange(episodes) * horizon
+    q0, radial = [], []
+    for i in range(d):
+        q, g = _q_and_grad(ln, i, s, a.astype(np.float32))
+        q0.append(q[first].mean())
+        o, n = ln.act_offsets[i], ln.act_dims[i]
+        ai, gi = a[:, o : o + n], g[:, o : o + n]
+        norm = np.linalg.norm(ai, axis=1)
+        ok = norm > 1e-9
+        radial.append(float(((gi * ai)[ok].sum(1) / norm[ok]).mean()))
+    return {
+        "reward": float(r.mean()),
+        "coverage": float(np.mean(cover)),
+        "angle": float(np.mean(angles)),
+        "angle_factor": float(np.mean(np.exp(-np.asarray(angles)))),
+        "action_norm": float(np.linalg.norm(per_agent, axis=1).mean()),
+        "saturated": float((np.abs(a) > SATURATED).mean()),
+        "tanh_slope": float((1 - a**2).mean()),
+        "direction_R": float(np.hypot(np.cos(dirs).mean(), np.sin(dirs).mean())),
+        "direction_deg": float(math.degrees(math.atan2(np.sin(dirs).mean(), np.cos(dirs).mean()))),
+        "q": float(np.mean(q0)),
+        "mc_return": float(mc.mean()),
+        "q_radial": float(np.mean(radial)),
+    }
+
+
+def diagnose_sweep(path: Path, episodes: int = 100) -> pd.DataFrame:
+    """One row per finished run with learners (label, seed, then :func:`diagnose_run`)."""
+    from cosim.results import Sweep, load
+
+    res = load(path)
+    sw = res if isinstance(res, Sweep) else Sweep.of_run(res)
+    rows = []
+    for e, run in sw.runs():
+        if (run.path / "learners.pt").is_file():
+            rows.append(
+                {"run": e.id, "label": e.label, "seed": e.seed, **diagnose_run(run, episodes)}
+            )
+    if not rows:
+        raise ConfigError(str(path), "has no finished run with learners.pt")
+    return pd.DataFrame(rows)
