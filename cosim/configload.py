@@ -35,11 +35,18 @@ class ConfigError(ValueError):
 _E_POWER = re.compile(r"^\s*e\^\(?\s*([-+]?\d+(?:\.\d*)?)\s*\)?\s*$")
 
 
+INT64_MAX = 2**63 - 1
+"""Integers in a scenario must fit the int64 arrays they size."""
+
+
 def _parse_float_text(text: str) -> float | None:
     """Accept what PyYAML (YAML 1.1) leaves as a string (``1e-3``) and the paper's ``e^-4``."""
     m = _E_POWER.match(text)
     if m:
-        return math.exp(float(m.group(1)))
+        try:
+            return math.exp(float(m.group(1)))
+        except OverflowError:
+            return math.inf
     try:
         return float(text)
     except ValueError:
@@ -97,19 +104,28 @@ def _coerce(value: Any, tp: Any, path: str) -> Any:
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
             if isinstance(value, float) and value.is_integer():
-                return int(value)
-            raise ConfigError(path, f"must be an integer, got {value!r}")
+                value = int(value)
+            else:
+                raise ConfigError(path, f"must be an integer, got {value!r}")
+        if not -INT64_MAX - 1 <= value <= INT64_MAX:
+            raise ConfigError(path, f"must fit in 64 bits (at most {INT64_MAX}), got {value}")
         return value
     if tp is float:
         if isinstance(value, bool):
             raise ConfigError(path, f"must be a number, got {value!r}")
+        out: float | None = None
         if isinstance(value, int | float):
-            return float(value)
-        if isinstance(value, str):
-            parsed = _parse_float_text(value)
-            if parsed is not None:
-                return parsed
-        raise ConfigError(path, f"must be a number, got {value!r}")
+            try:
+                out = float(value)
+            except OverflowError:
+                raise ConfigError(path, f"must be a finite number, got {value}") from None
+        elif isinstance(value, str):
+            out = _parse_float_text(value)
+        if out is None:
+            raise ConfigError(path, f"must be a number, got {value!r}")
+        if math.isinf(out):
+            raise ConfigError(path, f"must be a finite number, got {value!r}")
+        return out
     if tp is str:
         if not isinstance(value, str):
             raise ConfigError(path, f"must be a string, got {value!r}")

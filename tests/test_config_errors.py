@@ -253,3 +253,49 @@ def test_topology_errors_name_the_topology_field(data: dict[str, Any], path: str
 def test_disconnected_topology_is_rejected_at_validation() -> None:
     with pytest.raises(ConfigError, match=r"^network\.topology\.kind: .*disconnected"):
         scenario_from_dict(DISCONNECTED)
+
+
+@pytest.mark.parametrize(
+    ("override", "path", "problem"),
+    [
+        ({"traffic": {"policy_params": 10**20}}, "traffic.policy_params", "must fit in 64 bits"),
+        ({"seed": -(2**64)}, "seed", "must fit in 64 bits"),
+        (
+            {"network": {"channel": {"kind": "bernoulli", "p": 1e400}}},
+            "network.channel.p",
+            "finite",
+        ),
+        (
+            {"network": {"channel": {"kind": "bernoulli", "p": "1e400"}}},
+            "network.channel.p",
+            "finite",
+        ),
+        (
+            {"network": {"channel": {"kind": "bernoulli", "p": "e^100000"}}},
+            "network.channel.p",
+            "finite",
+        ),
+    ],
+)
+def test_numbers_out_of_machine_range(override: dict[str, Any], path: str, problem: str) -> None:
+    with pytest.raises(ConfigError) as exc:
+        scenario_from_dict(override)
+    assert exc.value.path == path and problem in exc.value.problem, str(exc.value)
+
+
+@pytest.mark.parametrize(
+    ("content", "problem"),
+    [
+        (bytes(range(128, 256)), "is not UTF-8 text (byte 0 is 0x80)"),
+        (b"name: x\nseed: \x00\n", "not valid YAML"),
+        (b"\xef\xbb\xbfname: [", "not valid YAML"),
+    ],
+)
+def test_unreadable_files_are_one_line(tmp_path: Path, content: bytes, problem: str) -> None:
+    from cosim.scenario import load_scenario
+
+    f = tmp_path / "bad.yaml"
+    f.write_bytes(content)
+    with pytest.raises(ConfigError) as exc:
+        load_scenario(f)
+    assert problem in str(exc.value) and "\n" not in str(exc.value)
