@@ -15,6 +15,7 @@ from learners import (
     NetConfig,
     OptimizerConfig,
     RandomConfig,
+    ScriptedConfig,
     ThreeDpgConfig,
     build_learners,
 )
@@ -30,6 +31,7 @@ def test_registry_keys_are_the_lower_case_kinds() -> None:
         "maddpg": MaddpgConfig,
         "ddpg": DdpgConfig,
         "random": RandomConfig,
+        "scripted": ScriptedConfig,
     }
     for kind, cls in LearnerConfig.registry.items():
         assert kind == cls.KIND
