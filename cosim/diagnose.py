@@ -14,9 +14,11 @@ and this module measures:
   for one fixed direction) and their mean direction in degrees;
 - the critic's view: ``q`` = mean Q_i(s, mu(s)) at the first step of an episode beside
   ``mc_return``, the discounted return the policy really collects from there (the 25
-  steps, then the last reward held, as the critic bootstraps through the horizon), and
-  ``q_radial``: the critic's derivative along a_i / |a_i| (negative: it wants smaller
-  moves).
+  steps, then the last reward held, as the critic bootstraps through the horizon);
+  ``q_slow`` and ``mc_slow`` the same for a first action shrunk to length ``SLOW`` in
+  the policy's own directions (then the policy), which keeps the headings aligned while
+  hardly moving; and ``q_radial``: the critic's derivative along a_i / |a_i| (negative:
+  it wants smaller moves).
 """
 
 from __future__ import annotations
@@ -33,6 +35,8 @@ from cosim.configload import ConfigError
 __all__ = ["diagnose_run", "diagnose_sweep"]
 
 SATURATED = 0.99
+SLOW = 0.01
+"""Length of the shrunk first action of ``q_slow`` / ``mc_slow``."""
 
 
 def _q_and_grad(ln: Any, i: int, s: np.ndarray, a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -68,8 +72,9 @@ def diagnose_run(run: Any, episodes: int = 100) -> dict[str, float]:
         )
     task = sc.task.build()
     rng, gamma, horizon = baseline_rng(0), ln.cfg.gamma, task.spec.horizon
-    rewards, cover, angles, acts, states = [], [], [], [], []
+    rewards, cover, angles, acts, states, slow_r, slow_a = [], [], [], [], [], [], []
     for _ in range(episodes):
+        start = rng.bit_generator.state
         st = task.reset(rng)
         for _t in range(horizon):
             a = ln.act(st, explore=False)
@@ -80,7 +85,18 @@ def diagnose_run(run: Any, episodes: int = 100) -> dict[str, float]:
             cover.append(math.exp(-coverage_distance(task.agents, task.landmarks)))
             angles.append(mean_pairwise_angle(task.headings))
             st = res.next_states
+        rng.bit_generator.state = start  # the same episode, its first action shrunk
+        st = task.reset(rng)
+        for t in range(horizon):
+            a = ln.act(st, explore=False)
+            if t == 0:
+                a = [x * np.float32(SLOW / max(float(np.linalg.norm(x)), 1e-12)) for x in a]
+                slow_a.append(np.concatenate(a))
+            res = task.step(a)
+            slow_r.append(float(res.rewards.mean()))
+            st = res.next_states
     r = np.asarray(rewards).reshape(episodes, horizon)
+    r_slow = np.asarray(slow_r).reshape(episodes, horizon)
     s, a = np.asarray(states, np.float32), np.asarray(acts, np.float64)
     d = ln.n_agents
     per_agent = a.reshape(len(a), d, -1)[:, :, :2].reshape(-1, 2)
@@ -88,11 +104,13 @@ def diagnose_run(run: Any, episodes: int = 100) -> dict[str, float]:
     # the discounted return from each episode's first step, the last reward held after it
     disc = gamma ** np.arange(horizon)
     mc = r @ disc + gamma**horizon * r[:, -1] / (1 - gamma)
+    mc_slow = r_slow @ disc + gamma**horizon * r_slow[:, -1] / (1 - gamma)
     first = np.arange(episodes) * horizon
-    q0, radial = [], []
+    q0, q_slow, radial = [], [], []
     for i in range(d):
         q, g = _q_and_grad(ln, i, s, a.astype(np.float32))
         q0.append(q[first].mean())
+        q_slow.append(_q_and_grad(ln, i, s[first], np.asarray(slow_a, np.float32))[0].mean())
         o, n = ln.act_offsets[i], ln.act_dims[i]
         ai, gi = a[:, o : o + n], g[:, o : o + n]
         norm = np.linalg.norm(ai, axis=1)
@@ -110,6 +128,8 @@ def diagnose_run(run: Any, episodes: int = 100) -> dict[str, float]:
         "direction_deg": float(math.degrees(math.atan2(np.sin(dirs).mean(), np.cos(dirs).mean()))),
         "q": float(np.mean(q0)),
         "mc_return": float(mc.mean()),
+        "q_slow": float(np.mean(q_slow)),
+        "mc_slow": float(mc_slow.mean()),
         "q_radial": float(np.mean(radial)),
     }
 
