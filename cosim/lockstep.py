@@ -17,6 +17,7 @@ age the learners see is one the network produced.
 
 from __future__ import annotations
 
+import io
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -40,7 +41,15 @@ from cosim.netrun import (
     save_log_part,
     seeds,
 )
-from cosim.outputs import atomic_write_bytes, write_json, write_parquet, write_text
+from cosim.outputs import (
+    atomic_write_bytes,
+    damaged,
+    read_sealed,
+    seal,
+    write_json,
+    write_parquet,
+    write_text,
+)
 from cosim.progress import Progress
 from cosim.scenario import Scenario, dump_scenario
 
@@ -272,7 +281,8 @@ LEARNERS = "learners.pt"
 
 def save_checkpoint(ls: Lockstep, path: Path) -> None:
     """Everything to continue bit-identically, written atomically; reads back with
-    ``torch.load(weights_only=True)`` (tensors, plain containers and one JSON string)."""
+    :func:`read_checkpoint` (a sealed ``torch.save`` of tensors, plain containers and one
+    JSON string: it loads with ``weights_only=True``)."""
     import json
 
     import torch
@@ -296,21 +306,33 @@ def save_checkpoint(ls: Lockstep, path: Path) -> None:
         tensors[f"store/{name}"] = torch.from_numpy(getattr(ls.store, name).copy())
     tensors["copies"] = torch.from_numpy(ls.copies.copy())
     blob = {"meta": json.dumps(meta), "tensors": tensors, "learners": ls.learners.state_dict()}
-    tmp = path.with_name(f".{path.name}.tmp")
-    torch.save(blob, tmp)
-    tmp.replace(path)
+    buf = io.BytesIO()
+    torch.save(blob, buf)
+    atomic_write_bytes(path, seal(buf.getvalue()))
+
+
+def read_checkpoint(path: Path) -> dict[str, Any]:
+    """The blob of a learning checkpoint (checksum checked; older unsealed files too)."""
+    import torch
+
+    data = read_sealed(path)
+    try:
+        return torch.load(io.BytesIO(data), weights_only=True)
+    except Exception as exc:  # truncated or corrupted: zip or pickle errors
+        raise damaged(path, exc) from None
 
 
 def load_checkpoint(sc: Scenario, path: Path) -> Lockstep:
     """Rebuild a run from ``path``; the scenario must be the one that wrote it."""
     import json
 
-    import torch
-
     from channels.state import load_network_state
 
-    blob = torch.load(path, weights_only=True)
-    meta = json.loads(blob["meta"])
+    blob = read_checkpoint(path)
+    try:
+        meta = json.loads(blob["meta"])
+    except Exception as exc:  # not a checkpoint of ours
+        raise damaged(path, exc) from None
     if meta["config"] != dump_scenario(sc):
         raise ConfigError("--resume", f"the scenario differs from the one checkpointed in {path}")
     ls = Lockstep(sc, start_step=meta["steps_done"])

@@ -19,7 +19,15 @@ from channels.network import PHASES, DeliveryLog
 from channels.packets import KIND_NAMES
 from cosim.analytics import aoi_frame, aoi_summary
 from cosim.configload import ConfigError
-from cosim.outputs import atomic_write_bytes, write_json, write_parquet, write_text
+from cosim.outputs import (
+    atomic_write_bytes,
+    damaged,
+    read_sealed,
+    seal,
+    write_json,
+    write_parquet,
+    write_text,
+)
 from cosim.progress import Progress
 from cosim.scenario import Scenario, TrafficConfig, dump_scenario
 
@@ -114,7 +122,17 @@ class LogParts:
 def _write_npz(path: Path, **arrays: np.ndarray) -> None:
     buf = io.BytesIO()
     np.savez(buf, **arrays)
-    atomic_write_bytes(path, buf.getvalue())
+    atomic_write_bytes(path, seal(buf.getvalue()))
+
+
+def read_npz(path: Path) -> dict[str, np.ndarray]:
+    """All arrays of a checkpoint or log part (checksum checked; older files too)."""
+    data = read_sealed(path)
+    try:
+        with np.load(io.BytesIO(data), allow_pickle=False) as z:
+            return {k: z[k] for k in z.files}
+    except Exception as exc:  # truncated or corrupted: zip or npy header errors
+        raise damaged(path, exc) from None
 
 
 def save_log_part(
@@ -150,9 +168,11 @@ def load_log_parts(
         part = path.with_name(name)
         if not part.is_file():
             raise ConfigError("--resume", f"checkpoint part {part} is missing")
-        with np.load(part, allow_pickle=False) as z:
-            for key, chunks in logs.items():
-                chunks.append(z[key])
+        z = read_npz(part)
+        for key, chunks in logs.items():
+            if key not in z:
+                raise damaged(part, KeyError(key))
+            chunks.append(z[key])
     widths = {"aoi_rows": 5, "delivery_rows": len(DeliveryLog.COLUMNS)}
     arrays = {
         key: np.concatenate(chunks).reshape(-1, widths[key])
@@ -194,9 +214,11 @@ def load_traffic_checkpoint(sc: Scenario, path: Path) -> tuple[Network, int, flo
         raise ConfigError(
             "--resume", f"no checkpoint in {path.parent} (set traffic.checkpoint_every)"
         )
-    with np.load(path, allow_pickle=False) as z:
-        arrays = {k: z[k] for k in z.files}
-    meta = json.loads(str(arrays.pop("__meta__")))
+    arrays = read_npz(path)
+    try:
+        meta = json.loads(str(arrays.pop("__meta__")))
+    except Exception as exc:  # not a checkpoint of ours
+        raise damaged(path, exc) from None
     if meta["config"] != dump_scenario(sc):
         raise ConfigError("--resume", f"the scenario differs from the one checkpointed in {path}")
     state = meta["network"]

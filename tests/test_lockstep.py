@@ -13,7 +13,8 @@ import pytest
 
 from cosim.analytics import aoi_frame
 from cosim.configload import ConfigError
-from cosim.lockstep import Lockstep, run_learning
+from cosim.lockstep import Lockstep, read_checkpoint, run_learning
+from cosim.netrun import read_npz
 from cosim.scenario import scenario_from_dict
 
 SMALL_LEARNER = {
@@ -163,13 +164,12 @@ def test_resume_from_a_checkpoint_of_an_earlier_version(tmp_path: Path) -> None:
     cut = tmp_path / "cut"
     crash_at(sc, cut, 160)
     ckpt = cut / "checkpoint.pt"
-    blob = torch.load(ckpt, weights_only=True)
+    blob = read_checkpoint(ckpt)
     meta = json.loads(blob["meta"])
     for key in ("aoi_rows", "delivery_rows"):
         chunks = []
         for name in meta["log_parts"]:
-            with np.load(cut / name) as z:
-                chunks.append(z[key])
+            chunks.append(read_npz(cut / name)[key])
         blob["tensors"][f"net/{key}"] = torch.from_numpy(np.concatenate(chunks))
     for name in meta.pop("log_parts"):
         (cut / name).unlink()
@@ -200,7 +200,7 @@ def test_resume_after_kill_equals_uninterrupted(tmp_path: Path) -> None:
 
     import torch
 
-    blob = torch.load(tmp_path / "cut" / "checkpoint.pt", weights_only=True)
+    blob = read_checkpoint(tmp_path / "cut" / "checkpoint.pt")
     assert "learners" in blob
     # each checkpoint wrote only the log rows added since the one before
     meta = json.loads(blob["meta"])
@@ -208,8 +208,8 @@ def test_resume_after_kill_equals_uninterrupted(tmp_path: Path) -> None:
     assert [p.name for p in parts] == meta["log_parts"] and len(parts) == 2
     sizes = []
     for part in parts:
-        with np.load(part) as z:
-            sizes.append((len(z["aoi_rows"]), len(z["delivery_rows"])))
+        z = read_npz(part)
+        sizes.append((len(z["aoi_rows"]), len(z["delivery_rows"])))
     assert [sum(col) for col in zip(*sizes, strict=True)] == meta["network"]["log_rows"]
     assert all(
         0 < n < total for n, total in zip(sizes[1], meta["network"]["log_rows"], strict=True)
@@ -270,9 +270,8 @@ def test_never_reset_noise_continues_across_a_checkpoint(tmp_path: Path) -> None
     )
     run_learning(sc, tmp_path / "full", progress=False)
     crash_at(sc, tmp_path / "cut", 160)
-    import torch
 
-    blob = torch.load(tmp_path / "cut" / "checkpoint.pt", weights_only=True)
+    blob = read_checkpoint(tmp_path / "cut" / "checkpoint.pt")
     assert blob["learners"]["noise"]["x"].abs().min() > 0  # saved mid-process, not at mu
     run_learning(sc, tmp_path / "cut", resume=True, progress=False)
     pd.testing.assert_frame_equal(
