@@ -16,6 +16,8 @@ from cosim.configload import ConfigError
 from cosim.evaluation import BASELINE_EPISODES
 
 EXIT_USER_ERROR = 2
+EXIT_DIVERGED = 3
+"""A learning run stopped on a non-finite number; its finished epochs were written."""
 
 
 def default_scenario_path() -> Path:
@@ -240,6 +242,13 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:
+        from cosim.divergence import RunDiverged
+
+        if not isinstance(exc, RunDiverged):
+            raise
+        print(str(exc), file=sys.stderr)
+        return EXIT_DIVERGED
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -31,6 +31,7 @@ from channels import ACT, PHASES, TRAIN, ItemSizes, Network
 from channels.intervals import Run
 from cosim.analytics import aoi_frame
 from cosim.configload import ConfigError
+from cosim.divergence import Diverged, RunDiverged, check_actions, check_metrics
 from cosim.netrun import (
     LogParts,
     RunResult,
@@ -202,6 +203,7 @@ class Lockstep:
                 self.learners.reset_noise()
                 t_step = 0
             actions = self.learners.act(states, explore=True)
+            check_actions(n, actions)
             res = self.task.step(actions)
             self.store.put(n, states, actions, res.next_states, np.asarray(res.rewards, np.float32))
             stats.rewards.append(np.asarray(res.rewards, np.float64))
@@ -213,7 +215,9 @@ class Lockstep:
             self.net.compact_logs()
             self._apply_arrivals()
             t0 = time.perf_counter()
-            stats.add_metrics(self.learners.train_step())
+            metrics = self.learners.train_step()
+            check_metrics(n, metrics)
+            stats.add_metrics(metrics)
             self.train_time += time.perf_counter() - t0
             self.steps_done = n + 1
             if done:
@@ -379,27 +383,42 @@ def run_learning(
         ls = Lockstep(sc)
     if sc.train.checkpoint_every:
         ls.checkpoint_path = ckpt
-    res = ls.run(progress=progress)
+    diverged: Diverged | None = None
+    t0 = time.perf_counter()
+    try:
+        res = ls.run(progress=progress)
+    except Diverged as exc:
+        diverged = exc
+        res = RunResult(ls.net, ls.steps_done, time.perf_counter() - t0, {})
     epochs = ls.epochs_frame()
-    final_eval = ls.evaluate() if sc.train.eval_episodes else float("nan")
+    if diverged is None:
+        final_eval = ls.evaluate() if sc.train.eval_episodes else float("nan")
+    else:
+        final_eval = float("nan")  # a policy with non-finite numbers has no evaluation
     res.extra = {
+        "status": "finished" if diverged is None else "diverged",
         "epochs": len(epochs),
         "final_eval_reward": final_eval,
         "final_train_reward": float(epochs["reward"].iloc[-1]) if len(epochs) else None,
-        "steps_per_s": sc.steps / res.wall_s if res.wall_s > 0 else None,
+        "steps_per_s": res.steps / res.wall_s if res.wall_s > 0 else None,
         "train_s": round(ls.train_time, 3),
         "learner": type(sc.learner).KIND,
         "resumed_from_step": ls.resumed_from if resume else None,
     }
+    if diverged is not None:
+        res.extra["diverged"] = diverged.as_dict()
     out.mkdir(parents=True, exist_ok=True)
     write_text(out / "config.yaml", dump_scenario(sc))
     write_parquet(out / "deliveries.parquet", deliveries_frame(res.network.deliveries))
     write_parquet(out / "aoi.parquet", aoi_frame(res.network.aoi))
     write_parquet(out / "epochs.parquet", epochs)
-    save_learners(ls, out / LEARNERS)
+    if diverged is None:
+        save_learners(ls, out / LEARNERS)
     summary = network_summary(sc, res)
     write_json(out / "summary.json", summary)
     remove_checkpoint(ckpt)  # the outputs and learners.pt replace it
+    if diverged is not None:
+        raise RunDiverged(diverged, out, len(epochs))
     return summary
 
 

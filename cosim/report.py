@@ -165,15 +165,19 @@ def summary_table(d: Data) -> pd.DataFrame:
     train = _final_train(d.epochs, d.window) if not d.epochs.empty else pd.Series(dtype=float)
     evals = _final_eval(d)
     rows = []
+    bad = _diverged(d)
     for label in d.labels:
         ids = runs.index[runs["label"] == label]
-        tr = train.reindex(ids).dropna()
-        ev = evals.reindex(ids).dropna()
+        ok = [i for i in ids if i not in bad]  # a diverged run has no final numbers
+        tr = train.reindex(ok).dropna()
+        ev = evals.reindex(ok).dropna()
         ages = age_stats(d.ages.get(label, np.zeros(0, dtype=np.int64)), OVER)
         row: dict[str, Any] = {"label": label, "n_seeds": len(ids)}
         for key in d.sweep.keys:
             row[key] = runs.loc[ids[0], key]
-        ph = d.posthoc.reindex(ids).dropna()
+        ph = d.posthoc.reindex(ok).dropna()
+        if bad:
+            row["diverged"] = len(ids) - len(ok)
         row.update(
             {
                 "final_train_reward": tr.mean() if len(tr) else np.nan,
@@ -191,6 +195,19 @@ def summary_table(d: Data) -> pd.DataFrame:
         )
         rows.append(row)
     return pd.DataFrame(rows)
+
+
+def _diverged(d: Data) -> dict[str, str]:
+    """Run id -> what diverged, for the runs that stopped on a non-finite number."""
+    out = {}
+    for e, run in d.sweep.runs():
+        if run.summary.get("status") == "diverged":
+            info = run.summary.get("diverged") or {}
+            who = f"agent {info.get('agent')}'s " if info.get("agent") is not None else ""
+            out[e.id] = (
+                f"step {info.get('step')}: {who}{info.get('quantity')} is {info.get('value')}"
+            )
+    return out
 
 
 def _num(v: Any, fmt: str) -> str:
@@ -472,6 +489,15 @@ def write_report(
         ids = ", ".join(f"{e.id} ({e.status})" for e in sw.missing)
         lines.append(f"Not finished, left out: {ids}.")
     lines += ["", "## Summary", "", *markdown_table(table), "", _notes(d), ""]
+    bad = _diverged(d)
+    if bad:
+        lines += [
+            "Diverged (stopped on a non-finite number; their finished epochs are in the "
+            "figures, not in the final numbers): "
+            + "; ".join(f"{rid} ({why})" for rid, why in bad.items())
+            + ".",
+            "",
+        ]
     if not d.baselines.empty:
         write_text(out / "baselines.csv", d.baselines.to_csv(index=False))
         lines += ["## Baselines", "", *baselines_markdown(d.baselines), "", _BASELINE_NOTE, ""]

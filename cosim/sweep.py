@@ -48,6 +48,7 @@ from typing import Any
 import yaml
 
 from cosim.configload import ConfigError, apply_override, build, to_dict
+from cosim.divergence import RunDiverged
 from cosim.outputs import write_json, write_text
 from cosim.progress import Progress
 from cosim.runner import run_to_dir
@@ -279,6 +280,8 @@ class SweepResult:
     skipped: int
     ran: int
     failed: list[tuple[str, str, bool]] = field(default_factory=list)
+    diverged: list[str] = field(default_factory=list)
+    """Runs that stopped on a non-finite number (their outputs are written: not failures)."""
 
     @property
     def exit_code(self) -> int:
@@ -335,6 +338,8 @@ def _run_one(data: dict[str, Any], path: str, one_thread: bool) -> dict[str, Any
         summary = _run_or_continue(sc, out)
     except ConfigError as exc:
         return {"ok": False, "error": str(exc), "user": True}
+    except RunDiverged as exc:  # a result: its outputs are written, the sweep goes on
+        return {"ok": True, "diverged": str(exc.cause)}
     except Exception as exc:
         with contextlib.suppress(OSError):
             write_text(out / "error.txt", traceback.format_exc())
@@ -440,6 +445,15 @@ def _scan(specs: list[RunSpec], out: Path) -> tuple[list[RunSpec], set[str]]:
     return todo, done
 
 
+def _finished_status(d: Path) -> str:
+    """``done``, or ``diverged`` for a learning run that stopped on a non-finite number."""
+    try:
+        summary = json.loads((d / "summary.json").read_text())
+    except (OSError, ValueError):
+        return "done"
+    return "diverged" if summary.get("status") == "diverged" else "done"
+
+
 def _index(
     file: Path,
     overrides: list[str],
@@ -486,7 +500,10 @@ def _record(
 ) -> None:
     result.ran += 1
     if res["ok"]:
-        status[run_id] = "done"
+        status[run_id] = "diverged" if res.get("diverged") else "done"
+        if res.get("diverged"):
+            errors[run_id] = res["diverged"]
+            result.diverged.append(run_id)
         return
     status[run_id] = "failed"
     errors[run_id] = res["error"]
@@ -530,7 +547,7 @@ def run_sweep(
         raise ConfigError("--out", f"{out} exists and is not a directory")
     todo, done = _scan(specs, out)
     client = _dask_client(scheduler) if backend == "dask" and todo and scheduler else None
-    status = {s.id: ("done" if s.id in done else "pending") for s in specs}
+    status = {s.id: (_finished_status(out / s.id) if s.id in done else "pending") for s in specs}
     errors: dict[str, str] = {}
     out.mkdir(parents=True, exist_ok=True)
 
