@@ -73,11 +73,22 @@ def cmd_check(args: argparse.Namespace) -> int:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    from cosim import stopping
     from cosim.runner import run_to_dir
 
     sc = _scenario(args)
     out = Path(args.out) if args.out else Path("runs") / sc.name
-    summary = run_to_dir(sc, out, resume=args.resume, progress=None if not args.quiet else False)
+    try:
+        with stopping.handling():
+            summary = run_to_dir(
+                sc, out, resume=args.resume, progress=None if not args.quiet else False
+            )
+    except stopping.Stopped as exc:
+        again = ["cosim", "run", *([args.file] if args.file else [])]
+        again += [f"--set {s}" for s in args.set or []] + ["--out", str(out), "--resume"]
+        how = f"; resume with: {' '.join(again)}" if exc.checkpointed else ""
+        print(f"{exc}{how}", file=sys.stderr)
+        return exc.exit_code
     brief = {k: summary[k] for k in ("name", "steps", "wall_s") if k in summary}
     for key in ("final_eval_reward", "steps_per_s", "agent_slots_per_s"):
         if summary.get(key) is not None:
@@ -103,20 +114,27 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
+    from cosim import stopping
     from cosim.sweep import run_sweep
 
-    result = run_sweep(
-        Path(args.file),
-        Path(args.out),
-        overrides=args.set or [],
-        workers=args.workers,
-        backend=args.backend,
-        scheduler=args.scheduler,
-        progress=None if not args.quiet else False,
-    )
+    with stopping.handling():
+        result = run_sweep(
+            Path(args.file),
+            Path(args.out),
+            overrides=args.set or [],
+            workers=args.workers,
+            backend=args.backend,
+            scheduler=args.scheduler,
+            progress=None if not args.quiet else False,
+        )
     for run_id, message, _user in result.failed:
         print(f"error: run {run_id}: {message}", file=sys.stderr)
     print(result.line(), file=sys.stderr)
+    if result.stopped is not None:
+        again = ["cosim", "sweep", args.file, *[f"--set {s}" for s in args.set or []]]
+        again += ["--out", args.out]
+        print(f"stopped; resume with: {' '.join(again)}", file=sys.stderr)
+        return 128 + result.stopped
     return result.exit_code
 
 

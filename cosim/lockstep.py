@@ -29,6 +29,7 @@ import simpy
 
 from channels import ACT, PHASES, TRAIN, ItemSizes, Network
 from channels.intervals import Run
+from cosim import stopping
 from cosim.analytics import aoi_frame
 from cosim.configload import ConfigError
 from cosim.divergence import Diverged, RunDiverged, check_actions, check_metrics
@@ -53,6 +54,7 @@ from cosim.outputs import (
 )
 from cosim.progress import Progress
 from cosim.scenario import Scenario, dump_scenario
+from cosim.stopping import Stopped
 
 
 class TupleStore:
@@ -165,6 +167,8 @@ class Lockstep:
         self.steps_done = start_step
         self.train_time = 0.0
         self.checkpoint_path: Path | None = None
+        #: where a stop request (SIGTERM/SIGINT) writes its checkpoint; None: it cannot
+        self.stop_path: Path | None = None
         self.log_parts = LogParts([])  # the log rows the checkpoints have written so far
         self.resumed_from = start_step
         self._arrived: list[tuple[int, int, Any]] = []  # policy versions not yet handed over
@@ -227,6 +231,11 @@ class Lockstep:
                 every = sc.train.checkpoint_every
                 if every and self.checkpoint_path and len(self.epoch_rows) % every == 0:
                     save_checkpoint(self, self.checkpoint_path)
+                signum = stopping.requested()
+                if signum is not None and n + 1 < sc.steps:  # stop at an epoch boundary
+                    if self.stop_path is not None:
+                        save_checkpoint(self, self.stop_path)
+                    raise Stopped(signum, n + 1, self.stop_path is not None)
             if bar is not None:
                 bar.update(n + 1, self._bar_text())
         if stats.rewards:
@@ -383,6 +392,7 @@ def run_learning(
         ls = Lockstep(sc)
     if sc.train.checkpoint_every:
         ls.checkpoint_path = ckpt
+    ls.stop_path = ckpt
     diverged: Diverged | None = None
     t0 = time.perf_counter()
     try:

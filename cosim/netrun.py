@@ -17,6 +17,7 @@ import simpy
 from channels import ItemSizes, Network
 from channels.network import PHASES, DeliveryLog
 from channels.packets import KIND_NAMES
+from cosim import stopping
 from cosim.analytics import aoi_frame, aoi_summary
 from cosim.configload import ConfigError
 from cosim.outputs import (
@@ -30,6 +31,7 @@ from cosim.outputs import (
 )
 from cosim.progress import Progress
 from cosim.scenario import Scenario, TrafficConfig, dump_scenario
+from cosim.stopping import Stopped
 
 
 def seeds(root: int) -> dict[str, np.random.SeedSequence]:
@@ -288,6 +290,12 @@ def run_traffic(
             if checkpoint and every and step % every == 0 and step < sc.steps:
                 wall = wall_before + time.perf_counter() - t0
                 save_traffic_checkpoint(net, sc, checkpoint, step, wall, parts)
+            signum = stopping.requested()
+            if signum is not None and step < sc.steps:
+                if checkpoint is not None:
+                    wall = wall_before + time.perf_counter() - t0
+                    save_traffic_checkpoint(net, sc, checkpoint, step, wall, parts)
+                raise Stopped(signum, step, checkpoint is not None)
     wall = wall_before + time.perf_counter() - t0
     extra = {"resumed_from_step": done} if resume else {}
     return RunResult(net, sc.steps, wall, extra)

@@ -47,6 +47,7 @@ from typing import Any
 
 import yaml
 
+from cosim import stopping
 from cosim.configload import ConfigError, apply_override, build, to_dict
 from cosim.divergence import RunDiverged
 from cosim.outputs import write_json, write_text
@@ -280,6 +281,8 @@ class SweepResult:
     skipped: int
     ran: int
     failed: list[tuple[str, str, bool]] = field(default_factory=list)
+    stopped: int | None = None
+    """The signal that stopped the sweep (SIGTERM/SIGINT), or None."""
     diverged: list[str] = field(default_factory=list)
     """Runs that stopped on a non-finite number (their outputs are written: not failures)."""
 
@@ -325,17 +328,24 @@ def _run_or_continue(sc: Scenario, out: Path) -> dict[str, Any]:
     return run_to_dir(sc, out, progress=False)
 
 
-def _run_one(data: dict[str, Any], path: str, one_thread: bool) -> dict[str, Any]:
+def _run_one(
+    data: dict[str, Any], path: str, one_thread: bool, own_process: bool = False
+) -> dict[str, Any]:
     """Worker entry point (module level, so spawn and Dask can pickle it).
 
     Returns a plain dict rather than raising, so no exception has to survive pickling.
     """
     out = Path(path)
+    if stopping.requested() is not None:  # the sweep is stopping: do not start
+        return {"ok": False, "stopped": True, "error": "not started"}
     try:
         sc = scenario_from_dict(data)
         if one_thread and sc.learning:
             _one_thread()
-        summary = _run_or_continue(sc, out)
+        with stopping.handling() if own_process else contextlib.nullcontext():
+            summary = _run_or_continue(sc, out)
+    except stopping.Stopped as exc:
+        return {"ok": False, "stopped": True, "error": str(exc)}
     except ConfigError as exc:
         return {"ok": False, "error": str(exc), "user": True}
     except RunDiverged as exc:  # a result: its outputs are written, the sweep goes on
@@ -396,6 +406,15 @@ def _executor(
             _stop(ex)
             raise
         ex.shutdown(wait=True)
+
+
+def _forward(ex: cf.Executor) -> None:
+    """Pass a stop request to the local worker processes (each finishes its step, writes a
+    checkpoint and returns); a Dask cluster's workers are the cluster's business."""
+    procs = list((getattr(ex, "_processes", None) or {}).values())  # public only in 3.14+
+    for proc in procs:
+        with contextlib.suppress(OSError, ValueError):
+            os.kill(proc.pid, stopping.FORWARD)
 
 
 def _stop(ex: cf.ProcessPoolExecutor) -> None:
@@ -498,6 +517,9 @@ def _record(
     status: dict[str, str],
     errors: dict[str, str],
 ) -> None:
+    if res.get("stopped"):  # stopped on request: resumable (from its checkpoint), not failed
+        status[run_id] = "stopped" if res["error"] != "not started" else "pending"
+        return
     result.ran += 1
     if res["ok"]:
         status[run_id] = "diverged" if res.get("diverged") else "done"
@@ -565,16 +587,34 @@ def run_sweep(
             _executor(backend, workers, client, len(todo)) as (ex, one_thread),
             Progress(len(todo), "sweep", enabled=progress) as bar,
         ):
-            futures = {ex.submit(_run_one, s.data, str(out / s.id), one_thread): s for s in todo}
+            own = backend == "local" and workers > 0
+            futures = {
+                ex.submit(_run_one, s.data, str(out / s.id), one_thread, own): s for s in todo
+            }
+            pending = set(futures)
             try:
-                for fut in cf.as_completed(futures):
-                    _record(futures[fut].id, _outcome(fut), result, status, errors)
-                    save()
-                    bar.update(result.ran, f"{len(result.failed)} failed" if result.failed else "")
-            except BaseException:  # Ctrl-C: drop the queued runs; sweep.json says what is left
+                while pending:
+                    done_now, pending = cf.wait(
+                        pending, timeout=0.25, return_when=cf.FIRST_COMPLETED
+                    )
+                    for fut in done_now:
+                        if not fut.cancelled():
+                            _record(futures[fut].id, _outcome(fut), result, status, errors)
+                    if done_now:
+                        save()
+                        extra = f"{len(result.failed)} failed" if result.failed else ""
+                        bar.update(result.ran, extra)
+                    signum = stopping.requested()
+                    if signum is not None and result.stopped is None:
+                        result.stopped = signum  # queued runs stay pending, running ones stop
+                        for fut in pending:
+                            fut.cancel()
+                        _forward(ex)
+            except BaseException:  # a second Ctrl-C: drop everything; sweep.json says what is left
                 for fut in futures:
                     fut.cancel()
                 raise
+            save()
     finally:
         if client is not None:
             client.close()
