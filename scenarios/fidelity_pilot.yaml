@@ -1,8 +1,8 @@
 # Fidelity pilot: each open reading of the paper against today's default, 3 seeds, full
 # length (1500 epochs of 25 steps). Experiment 1's task (centralized, ideal channel) for
-# the exploration and observation readings, 3DPG first (then MADDPG, so that a pilot cut
-# short still has every reading for 3DPG); Experiment 2's lambda = e^-4 for the tuple
-# schedule (3DPG only). Report: docs/results/fidelity_pilot/.
+# the exploration and observation readings, 3DPG first and MADDPG's default early (so
+# that a pilot cut short still has what the claims need); Experiment 2's lambda = e^-4 for
+# the tuple schedule (3DPG only). Report: docs/results/fidelity_pilot/.
 #   cosim sweep scenarios/fidelity_pilot.yaml --out runs/fidelity_pilot --workers 2
 #   cosim report runs/fidelity_pilot --out docs/results/fidelity_pilot --eval-episodes 500
 # Labels are "reading,kind=learner".
@@ -27,6 +27,8 @@ sweep:
     # the paper's text: relative positions of the landmarks and the other agent (8 numbers)
     - label: "obs-others,kind=3dpg"
       set: {learner.kind: 3dpg, task.observation: [landmarks, others]}
+    # MADDPG on today's default, early: the 3DPG-vs-MADDPG claims need it
+    - {label: "default,kind=maddpg", set: {learner.kind: maddpg}}
     # ... plus the agent's own heading as (cos, sin) (10 numbers)
     - label: "obs-others-heading,kind=3dpg"
       set: {learner.kind: 3dpg, task.observation: [landmarks, others, heading]}
@@ -37,7 +39,6 @@ sweep:
         learner.kind: 3dpg
         network.channel: {kind: bernoulli, p: e^-4, bits_per_slot: 15000}
         network.schedule: {kind: alternate, tuples_per_batch: 99}
-    - {label: "default,kind=maddpg", set: {learner.kind: maddpg}}
     - label: "ou-never,kind=maddpg"
       set: {learner.kind: maddpg, learner.exploration.reset: never}
     - label: "obs-others,kind=maddpg"
