@@ -5,7 +5,9 @@ steps: 200
 network:
   topology: {kind: full, n_agents: 2}
   channel: {kind: ideal}
-task: {kind: spread, n_agents: 2, n_landmarks: 3, horizon: 25, coordination: true}
+task:
+  {kind: spread, n_agents: 2, n_landmarks: 3, horizon: 25, coordination: true,
+   observation: [landmarks, others]}
 learner:
   kind: 3dpg
   critic: {hidden: [32, 16]}

@@ -5,8 +5,10 @@ steps: 200
 network:
   topology: {kind: full, n_agents: 2}
   channel: {kind: bernoulli, p: e^-1, bits_per_slot: 15000}
-  schedule: {kind: alternate, tuples_per_batch: 33}
-task: {kind: spread, n_agents: 2, n_landmarks: 3, horizon: 25, coordination: true}
+  schedule: {kind: alternate, tuples_per_batch: 75}
+task:
+  {kind: spread, n_agents: 2, n_landmarks: 3, horizon: 25, coordination: true,
+   observation: [landmarks, others]}
 learner:
   kind: 3dpg
   critic: {hidden: [32, 16]}
