@@ -544,7 +544,7 @@ UNSUPPORTED: dict[str, dict[str, Any]] = {
     "ideal-outage": {"channel": {"kind": "ideal"}, "outages": [{"node": 2, "start": 0, "end": 5}]},
     "delay": {"delay_slots": 2},
     "63-fragments": _MAXFRAG,
-    "huge-queue": {"schedule": {"kind": "alternate", "tuple_queue": 10**30}},
+    "huge-queue": {"schedule": {"kind": "alternate", "tuple_queue": 2**63 - 1}},
     "huge-batch": {"schedule": {"kind": "alternate", "tuples_per_batch": 2**63 - 1}},
     "huge-relay-age": {"routing": {"kind": "flooding", "relay_max_age": 2**62}},
 }
