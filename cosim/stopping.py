@@ -18,7 +18,7 @@ import threading
 from collections.abc import Iterator
 from typing import Any
 
-__all__ = ["FORWARD", "Stopped", "handling", "request", "requested"]
+__all__ = ["FORWARD", "Stopped", "handling", "install", "request", "requested"]
 
 SIGNALS = (signal.SIGTERM, signal.SIGINT)
 FORWARD = signal.SIGUSR1
@@ -64,6 +64,14 @@ def _handler(signum: int, frame: Any) -> None:
         os.kill(os.getpid(), signum)
         return
     _state["signum"] = signum
+
+
+def install() -> None:
+    """Turn the signals into stop requests for the rest of this process's life: a sweep's
+    worker processes call it at start, so a forwarded stop that arrives between two runs
+    (or before the first) is kept, not fatal."""
+    for s in (*SIGNALS, FORWARD):
+        signal.signal(s, _handler)
 
 
 @contextlib.contextmanager

@@ -328,9 +328,7 @@ def _run_or_continue(sc: Scenario, out: Path) -> dict[str, Any]:
     return run_to_dir(sc, out, progress=False)
 
 
-def _run_one(
-    data: dict[str, Any], path: str, one_thread: bool, own_process: bool = False
-) -> dict[str, Any]:
+def _run_one(data: dict[str, Any], path: str, one_thread: bool) -> dict[str, Any]:
     """Worker entry point (module level, so spawn and Dask can pickle it).
 
     Returns a plain dict rather than raising, so no exception has to survive pickling.
@@ -342,8 +340,7 @@ def _run_one(
         sc = scenario_from_dict(data)
         if one_thread and sc.learning:
             _one_thread()
-        with stopping.handling() if own_process else contextlib.nullcontext():
-            summary = _run_or_continue(sc, out)
+        summary = _run_or_continue(sc, out)
     except stopping.Stopped as exc:
         return {"ok": False, "stopped": True, "error": str(exc)}
     except ConfigError as exc:
@@ -399,7 +396,9 @@ def _executor(
         import multiprocessing
 
         n = max(1, min(workers, n_tasks))
-        ex = cf.ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("spawn"))
+        ex = cf.ProcessPoolExecutor(
+            n, mp_context=multiprocessing.get_context("spawn"), initializer=stopping.install
+        )
         try:
             yield ex, n > 1
         except BaseException:
@@ -587,10 +586,7 @@ def run_sweep(
             _executor(backend, workers, client, len(todo)) as (ex, one_thread),
             Progress(len(todo), "sweep", enabled=progress) as bar,
         ):
-            own = backend == "local" and workers > 0
-            futures = {
-                ex.submit(_run_one, s.data, str(out / s.id), one_thread, own): s for s in todo
-            }
+            futures = {ex.submit(_run_one, s.data, str(out / s.id), one_thread): s for s in todo}
             pending = set(futures)
             try:
                 while pending:
