@@ -1,8 +1,8 @@
-# CI-sized fidelity pilot: each reading for a few epochs with tiny networks, 1 seed, plus
-# the scripted baselines as learner kinds.
+# CI-sized fidelity pilot: the old default, the chosen observation and the e^-4 schedule
+# for a few epochs with tiny networks, 1 seed, and a scripted baseline as a learner kind.
 name: tiny-fidelity
 seed: 0
-steps: 100
+steps: 75
 network:
   topology: {kind: full, n_agents: 2}
   channel: {kind: ideal}
@@ -18,13 +18,9 @@ sweep:
   seeds: [0]
   configs:
     - {label: default}
-    - {label: ou-never, set: {learner.exploration.reset: never}}
     - {label: obs-others, set: {task.observation: [landmarks, others]}}
-    - {label: obs-others-heading, set: {task.observation: [landmarks, others, heading]}}
-    - {label: preact-reg, set: {learner.actor_preact_reg: 0.001}}
     - label: e4-tuples99
       set:
         network.channel: {kind: bernoulli, p: e^-4, bits_per_slot: 15000}
         network.schedule: {kind: alternate, tuples_per_batch: 99}
     - {label: stand-still, set: {learner: {kind: scripted, policy: constant, action: [0.001, 0.0]}}}
-    - {label: nearest-landmark, set: {learner: {kind: scripted, policy: nearest_landmark}}}
