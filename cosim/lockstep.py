@@ -321,7 +321,7 @@ def save_checkpoint(ls: Lockstep, path: Path) -> None:
     blob = {"meta": json.dumps(meta), "tensors": tensors, "learners": ls.learners.state_dict()}
     buf = io.BytesIO()
     torch.save(blob, buf)
-    atomic_write_bytes(path, seal(buf.getvalue()))
+    atomic_write_bytes(path, seal(buf.getvalue()), durable=True)
 
 
 def read_checkpoint(path: Path) -> dict[str, Any]:

@@ -124,7 +124,7 @@ class LogParts:
 def _write_npz(path: Path, **arrays: np.ndarray) -> None:
     buf = io.BytesIO()
     np.savez(buf, **arrays)
-    atomic_write_bytes(path, seal(buf.getvalue()))
+    atomic_write_bytes(path, seal(buf.getvalue()), durable=True)
 
 
 def read_npz(path: Path) -> dict[str, np.ndarray]:

@@ -15,16 +15,18 @@ SEAL = b"COSIMCK1"
 """Magic of a sealed file: the magic, the SHA-256 of the payload, the payload."""
 
 
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write to a temporary file beside ``path``, flush it to disk, then rename: a reader
-    sees the old file or the whole new one, never a part."""
+def atomic_write_bytes(path: Path, data: bytes, *, durable: bool = False) -> None:
+    """Write to a temporary file beside ``path``, then rename: a reader sees the old file
+    or the whole new one, never a part. ``durable`` also flushes it to disk before the
+    rename (checkpoints: they must survive a crash of the machine, not only of the run)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
+            if durable:
+                fh.flush()
+                os.fsync(fh.fileno())
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
