@@ -109,14 +109,21 @@ def constant_grid(act_dim: int = 2) -> list[tuple[float, ...]]:
     return list(dict.fromkeys(out))
 
 
+def _act_dim(task_cfg: Any) -> int:
+    """The largest action size of the task's agents."""
+    task = task_cfg.build()
+    try:
+        return max(task.spec.act_dims)
+    finally:
+        task.close()
+
+
 def baseline_configs(task_cfg: Any) -> dict[str, tuple[Any, Any]]:
     """label -> (task config, learner config) of the fixed baselines of a task."""
     from learners import RandomConfig
     from learners.scripted import ScriptedConfig
 
-    task = task_cfg.build()
-    act_dim = max(task.spec.act_dims)
-    task.close()
+    act_dim = _act_dim(task_cfg)
     still = STAND_STILL + (0.0,) * max(0, act_dim - 2) if act_dim >= 2 else STAND_STILL[:1]
     out: dict[str, tuple[Any, Any]] = {
         "random": (task_cfg, RandomConfig()),
@@ -146,12 +153,9 @@ def measure_baselines(
         if isinstance(lcfg, ScriptedConfig) and lcfg.policy == "constant":
             out[label]["action"] = list(lcfg.action)
     if grid_episodes > 0:
-        task = task_cfg.build()
-        act_dim = max(task.spec.act_dims)
-        task.close()
         scores = {
             a: float(_score(task_cfg, ScriptedConfig(action=a), grid_episodes, seed).mean())
-            for a in constant_grid(act_dim)
+            for a in constant_grid(_act_dim(task_cfg))
         }
         best = max(scores, key=lambda a: scores[a])
         r = _score(task_cfg, ScriptedConfig(action=best), episodes, seed)
