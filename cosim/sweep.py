@@ -238,6 +238,17 @@ def plan(data: dict[str, Any], cfg: SweepConfig) -> list[RunSpec]:
     return specs
 
 
+def seed_major(specs: list[RunSpec], seeds: Sequence[int]) -> list[RunSpec]:
+    """The runs in the order they start: every group's first seed, then every group's second ...
+
+    A sweep stopped or cut short then holds every config at (nearly) the same number of seeds,
+    so its partial report still compares like with like.
+    """
+    rank = {seed: i for i, seed in enumerate(seeds)}
+    order = sorted(range(len(specs)), key=lambda i: (rank.get(specs[i].seed, len(rank)), i))
+    return [specs[i] for i in order]
+
+
 def _unique_labels(groups: list[tuple[str, dict[str, Any]]]) -> list[str]:
     """Labels that collide (or are too long for a directory name) get a digest of what made them."""
     counts: dict[str, int] = {}
@@ -567,6 +578,7 @@ def run_sweep(
     if out.exists() and not out.is_dir():
         raise ConfigError("--out", f"{out} exists and is not a directory")
     todo, done = _scan(specs, out)
+    todo = seed_major(todo, cfg.seeds)
     client = _dask_client(scheduler) if backend == "dask" and todo and scheduler else None
     status = {s.id: (_finished_status(out / s.id) if s.id in done else "pending") for s in specs}
     errors: dict[str, str] = {}

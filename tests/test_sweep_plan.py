@@ -9,8 +9,9 @@ from pathlib import Path
 import pytest
 import yaml
 
+from cosim import sweep as sweep_module
 from cosim.configload import ConfigError, build
-from cosim.sweep import SweepConfig, plan, run_sweep, varied_keys
+from cosim.sweep import SweepConfig, plan, run_sweep, seed_major, varied_keys
 
 BASE = {
     "name": "t",
@@ -154,3 +155,32 @@ def test_cli_bad_sweep_is_one_line_exit_2(tmp_path: Path, sweep: dict, start: st
     assert len(lines) == 1 and lines[0].startswith(start), res.stderr
     assert "Traceback" not in res.stderr
     assert not (tmp_path / "out").exists()
+
+
+def test_runs_start_seed_major_so_a_cut_short_sweep_stays_balanced(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    sweep = {
+        "seeds": [3, 1],
+        "configs": [{"label": "a", "set": {}}, {"label": "b", "set": {"steps": 150}}],
+    }
+    specs = _plan(sweep)
+    assert [s.id for s in specs] == ["a/seed_3", "a/seed_1", "b/seed_3", "b/seed_1"]
+    assert [s.id for s in seed_major(specs, [3, 1])] == [
+        "a/seed_3",
+        "b/seed_3",
+        "a/seed_1",
+        "b/seed_1",
+    ]
+    started: list[str] = []
+    real = sweep_module._run_one
+
+    def record(data: dict, path: str, one_thread: bool) -> dict:
+        started.append(Path(path).relative_to(tmp_path / "out").as_posix())
+        return real(data, path, one_thread)
+
+    monkeypatch.setattr(sweep_module, "_run_one", record)
+    scenario = tmp_path / "s.yaml"
+    scenario.write_text(yaml.safe_dump({**BASE, "sweep": sweep}))
+    run_sweep(scenario, tmp_path / "out", workers=0, progress=False)
+    assert started == ["a/seed_3", "b/seed_3", "a/seed_1", "b/seed_1"]

@@ -347,5 +347,7 @@ def test_ctrl_c_stops_the_workers_at_once(tmp_path: Path) -> None:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
     assert rc == 130 and time.monotonic() - t0 < 10
-    assert set(_status(out).values()) == {"pending"}
+    # a run the signal found started is checkpointed and marked stopped, the rest stay queued
+    assert set(_status(out).values()) <= {"pending", "stopped"}
+    assert "pending" in _status(out).values()
     assert not list(out.glob("*/seed_*/summary.json"))
