@@ -29,8 +29,9 @@ import simpy
 
 from channels import ACT, PHASES, TRAIN, ItemSizes, Network
 from channels.intervals import Run
-from cosim import stopping
+from cosim import checkpoints, stopping
 from cosim.analytics import aoi_frame
+from cosim.checkpoints import damaged, read_sealed
 from cosim.configload import ConfigError
 from cosim.divergence import Diverged, RunDiverged, check_actions, check_metrics
 from cosim.netrun import (
@@ -43,15 +44,7 @@ from cosim.netrun import (
     save_log_part,
     seeds,
 )
-from cosim.outputs import (
-    atomic_write_bytes,
-    damaged,
-    read_sealed,
-    seal,
-    write_json,
-    write_parquet,
-    write_text,
-)
+from cosim.outputs import atomic_write_bytes, write_json, write_parquet, write_text
 from cosim.progress import Progress
 from cosim.scenario import Scenario, dump_scenario
 from cosim.stopping import Stopped
@@ -321,7 +314,7 @@ def save_checkpoint(ls: Lockstep, path: Path) -> None:
     blob = {"meta": json.dumps(meta), "tensors": tensors, "learners": ls.learners.state_dict()}
     buf = io.BytesIO()
     torch.save(blob, buf)
-    atomic_write_bytes(path, seal(buf.getvalue()), durable=True)
+    checkpoints.write(path, buf.getvalue())
 
 
 def read_checkpoint(path: Path) -> dict[str, Any]:
@@ -336,7 +329,12 @@ def read_checkpoint(path: Path) -> dict[str, Any]:
 
 
 def load_checkpoint(sc: Scenario, path: Path) -> Lockstep:
-    """Rebuild a run from ``path``; the scenario must be the one that wrote it."""
+    """Rebuild a run from ``path``, or from its previous generation when the newest is
+    damaged; the scenario must be the one that wrote it."""
+    return checkpoints.load_newest(path, lambda p: _load_generation(sc, p))
+
+
+def _load_generation(sc: Scenario, path: Path) -> Lockstep:
     import json
 
     from channels.state import load_network_state
@@ -381,7 +379,7 @@ def run_learning(
     """Train a learner scenario and write its results (see the README's Outputs)."""
     ckpt = out / CHECKPOINT
     if resume:
-        if not ckpt.exists():
+        if not checkpoints.exists(ckpt):
             if (out / "summary.json").is_file():
                 raise ConfigError(
                     "--resume", f"{out} holds a finished run; run without --resume to redo it"

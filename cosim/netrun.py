@@ -17,18 +17,11 @@ import simpy
 from channels import ItemSizes, Network
 from channels.network import PHASES, DeliveryLog
 from channels.packets import KIND_NAMES
-from cosim import stopping
+from cosim import checkpoints, stopping
 from cosim.analytics import aoi_frame, aoi_summary
+from cosim.checkpoints import damaged, read_sealed, seal
 from cosim.configload import ConfigError
-from cosim.outputs import (
-    atomic_write_bytes,
-    damaged,
-    read_sealed,
-    seal,
-    write_json,
-    write_parquet,
-    write_text,
-)
+from cosim.outputs import atomic_write_bytes, write_json, write_parquet, write_text
 from cosim.progress import Progress
 from cosim.scenario import Scenario, TrafficConfig, dump_scenario
 from cosim.stopping import Stopped
@@ -121,10 +114,10 @@ class LogParts:
     saved: tuple[int, int] = (0, 0)  # AoI rows, delivery rows already in the parts
 
 
-def _write_npz(path: Path, **arrays: np.ndarray) -> None:
+def _npz_bytes(**arrays: np.ndarray) -> bytes:
     buf = io.BytesIO()
     np.savez(buf, **arrays)
-    atomic_write_bytes(path, seal(buf.getvalue()), durable=True)
+    return buf.getvalue()
 
 
 def read_npz(path: Path) -> dict[str, np.ndarray]:
@@ -150,11 +143,8 @@ def save_log_part(
 
     state, arrays = network_state(net, parts.saved)
     name = f"{path.stem}.log-{len(parts.files):05d}.npz"
-    _write_npz(
-        path.with_name(name),
-        aoi_rows=arrays.pop("aoi_rows"),
-        delivery_rows=arrays.pop("delivery_rows"),
-    )
+    part = _npz_bytes(aoi_rows=arrays.pop("aoi_rows"), delivery_rows=arrays.pop("delivery_rows"))
+    atomic_write_bytes(path.with_name(name), seal(part), durable=True)
     parts.files.append(name)
     parts.saved = (state["log_rows"][0], state["log_rows"][1])
     return state, arrays
@@ -200,15 +190,13 @@ def save_traffic_checkpoint(
         "log_parts": parts.files,
         "network": state,
     }
-    _write_npz(path, __meta__=np.array(json.dumps(meta)), **arrays)
+    checkpoints.write(path, _npz_bytes(__meta__=np.array(json.dumps(meta)), **arrays))
 
 
 def load_traffic_checkpoint(sc: Scenario, path: Path) -> tuple[Network, int, float, LogParts]:
-    """Rebuild the network saved in ``path``: (network, steps done, wall seconds so far,
-    the log parts to continue)."""
-    from channels.state import load_network_state
-
-    if not path.is_file():
+    """Rebuild the network saved in ``path`` (or in its previous generation when the newest
+    is damaged): (network, steps done, wall seconds so far, the log parts to continue)."""
+    if not checkpoints.exists(path):
         if (path.parent / "summary.json").is_file():
             raise ConfigError(
                 "--resume", f"{path.parent} holds a finished run; run without --resume to redo it"
@@ -216,6 +204,12 @@ def load_traffic_checkpoint(sc: Scenario, path: Path) -> tuple[Network, int, flo
         raise ConfigError(
             "--resume", f"no checkpoint in {path.parent} (set traffic.checkpoint_every)"
         )
+    return checkpoints.load_newest(path, lambda p: _load_traffic_generation(sc, p))
+
+
+def _load_traffic_generation(sc: Scenario, path: Path) -> tuple[Network, int, float, LogParts]:
+    from channels.state import load_network_state
+
     arrays = read_npz(path)
     try:
         meta = json.loads(str(arrays.pop("__meta__")))
@@ -240,12 +234,9 @@ def load_traffic_checkpoint(sc: Scenario, path: Path) -> tuple[Network, int, flo
 
 
 def remove_checkpoint(path: Path) -> None:
-    """Delete a checkpoint and its log parts (a finished run's outputs replace them)."""
-    for part in path.parent.glob(f"{path.stem}.log-*.npz"):
-        part.unlink(missing_ok=True)
-    path.unlink(missing_ok=True)
-    for tmp in path.parent.glob(f".{path.name}.*"):  # a write cut short by a kill
-        tmp.unlink(missing_ok=True)
+    """Delete a checkpoint (both generations) and its log parts (a finished run's outputs
+    replace them)."""
+    checkpoints.remove(path, f"{path.stem}.log-*.npz")
 
 
 def _notice(line: str) -> None:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import tempfile
@@ -10,9 +9,6 @@ from pathlib import Path
 from typing import Any
 
 import pandas as pd
-
-SEAL = b"COSIMCK1"
-"""Magic of a sealed file: the magic, the SHA-256 of the payload, the payload."""
 
 
 def atomic_write_bytes(path: Path, data: bytes, *, durable: bool = False) -> None:
@@ -56,36 +52,3 @@ def write_parquet(path: Path, df: pd.DataFrame) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
-
-
-def damaged(path: Path, exc: BaseException) -> Exception:
-    """The one-line error for a checkpoint file that cannot be read back."""
-    from cosim.configload import ConfigError
-
-    why = " ".join(str(exc).split())[:120] or type(exc).__name__
-    return ConfigError(
-        "--resume",
-        f"checkpoint {path} is damaged and cannot be read ({why}); "
-        f"delete {path.parent} to run it again from the start",
-    )
-
-
-def seal(data: bytes) -> bytes:
-    """``data`` behind a checksum, so damage on disk is found when it is read back."""
-    return SEAL + hashlib.sha256(data).digest() + data
-
-
-def read_sealed(path: Path) -> bytes:
-    """The payload of a file written with :func:`seal` (checked), or of an older unsealed
-    file as it is; a damaged one raises the one-line :func:`damaged` error."""
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise damaged(path, exc) from None
-    if not raw.startswith(SEAL):
-        return raw
-    n = len(SEAL)
-    digest, payload = raw[n : n + 32], raw[n + 32 :]
-    if hashlib.sha256(payload).digest() != digest:
-        raise damaged(path, ValueError("checksum mismatch"))
-    return payload

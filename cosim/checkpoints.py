@@ -1,0 +1,180 @@
+"""Checkpoint files in two generations, so a damaged newest one still leaves a way back.
+
+Every checkpoint (a learning run's ``checkpoint.pt``, a network-only run's
+``checkpoint.npz``) is written sealed (a SHA-256 of its payload in front), flushed to disk
+and renamed into place; the one it replaces is kept as ``<name>.prev``. The order is: the new
+file is complete on disk under a temporary name, the current one becomes the previous, the
+new one becomes the current. A crash at any point leaves at least one complete generation.
+
+Resuming tries the newest generation and, if it is damaged (truncated, a flipped bit, a log
+part missing or short), the previous one, saying so in one line. The append-only log parts
+need no generations of their own: a checkpoint lists the parts it needs, a newer part is
+written under a new name before its checkpoint, so the previous generation's parts are never
+overwritten while it is still the previous one.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import sys
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+from typing import TypeVar
+
+from cosim.configload import ConfigError
+
+__all__ = [
+    "DamagedCheckpoint",
+    "damaged",
+    "exists",
+    "load_newest",
+    "previous",
+    "read_sealed",
+    "remove",
+    "seal",
+    "write",
+]
+
+SEAL = b"COSIMCK1"
+"""Magic of a sealed file: the magic, the SHA-256 of the payload, the payload."""
+
+T = TypeVar("T")
+
+
+class DamagedCheckpoint(ConfigError):
+    """A checkpoint file (or a part it lists) that cannot be read back as written."""
+
+
+def damaged(path: Path, exc: BaseException) -> DamagedCheckpoint:
+    """The one-line error for a checkpoint file that cannot be read back."""
+    why = " ".join(str(exc).split())[:120] or type(exc).__name__
+    return DamagedCheckpoint(
+        "--resume",
+        f"checkpoint {path} is damaged and cannot be read ({why}); "
+        f"delete {path.parent} to run it again from the start",
+    )
+
+
+def seal(data: bytes) -> bytes:
+    """``data`` behind a checksum, so damage on disk is found when it is read back."""
+    return SEAL + hashlib.sha256(data).digest() + data
+
+
+def read_sealed(path: Path) -> bytes:
+    """The payload of a file written with :func:`seal` (checked), or of an older unsealed
+    file as it is; a damaged one raises the one-line :func:`damaged` error."""
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise damaged(path, exc) from None
+    if not raw.startswith(SEAL):
+        return raw
+    n = len(SEAL)
+    digest, payload = raw[n : n + 32], raw[n + 32 :]
+    if hashlib.sha256(payload).digest() != digest:
+        raise damaged(path, ValueError("checksum mismatch"))
+    return payload
+
+
+def previous(path: Path) -> Path:
+    """Where the generation before ``path`` is kept."""
+    return path.with_name(path.name + ".prev")
+
+
+def set_aside(path: Path) -> Path:
+    """Where a damaged newest generation is kept once the previous one replaced it."""
+    return path.with_name(path.name + ".damaged")
+
+
+def exists(path: Path) -> bool:
+    """Whether a run left a checkpoint at ``path`` (either generation)."""
+    return path.is_file() or previous(path).is_file()
+
+
+def write(path: Path, payload: bytes) -> None:
+    """Write ``payload`` sealed as the newest generation at ``path``, keeping the current
+    one as the previous generation (see the module docstring for the order)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(seal(payload))
+            fh.flush()
+            os.fsync(fh.fileno())
+        if path.is_file():
+            os.replace(path, previous(path))
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    _sync_dir(path.parent)
+
+
+def _sync_dir(directory: Path) -> None:
+    """Flush the renames themselves (the directory entries) where the platform allows it."""
+    try:
+        fd = os.open(directory, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def load_newest(path: Path, load: Callable[[Path], T]) -> T:
+    """``load(path)``, or ``load`` of the previous generation when the newest is damaged or
+    missing (one line on stderr says so); a one-line error when neither can be used."""
+    prev = previous(path)
+    if not path.is_file():
+        if not prev.is_file():
+            raise ConfigError("--resume", f"no checkpoint in {path.parent}")
+        newest_problem = "missing"
+    else:
+        try:
+            return load(path)
+        except DamagedCheckpoint as exc:
+            if not prev.is_file():
+                raise
+            newest_problem = _why(exc)
+    try:
+        result = load(prev)
+    except DamagedCheckpoint as exc:
+        raise ConfigError(
+            "--resume",
+            f"no usable checkpoint in {path.parent}: the newest is {newest_problem}, the "
+            f"previous is {_why(exc)}; delete {path.parent} to run it again from the start",
+        ) from None
+    # the previous generation becomes the newest again, so the next checkpoint keeps it as
+    # its previous one; a damaged newest is set aside for inspection, not deleted
+    if path.is_file():
+        os.replace(path, set_aside(path))
+    os.replace(prev, path)
+    print(
+        f"warning: checkpoint {path.name} is {newest_problem}; resuming from the previous "
+        f"one (the damaged file is kept as {set_aside(path).name})",
+        file=sys.stderr,
+        flush=True,
+    )
+    return result
+
+
+def _why(exc: DamagedCheckpoint) -> str:
+    text = exc.problem
+    return "damaged" + (f" ({text.split('(', 1)[1].split(')', 1)[0]})" if "(" in text else "")
+
+
+def remove(path: Path, parts_glob: str | None = None) -> None:
+    """Delete both generations of a checkpoint, the log parts matching ``parts_glob`` and
+    temporary files a kill left behind (a finished run's outputs replace them)."""
+    if parts_glob:
+        for part in path.parent.glob(parts_glob):
+            part.unlink(missing_ok=True)
+    for p in (path, previous(path), set_aside(path)):
+        p.unlink(missing_ok=True)
+    for tmp in path.parent.glob(f".{path.name}.*"):
+        tmp.unlink(missing_ok=True)
