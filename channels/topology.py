@@ -55,14 +55,73 @@ def edge_list(cfg: TopologyConfig) -> list[tuple[int, int]]:
                     edges.add((u, u + cols))
     elif kind == "geometric":
         rng = np.random.default_rng(cfg.placement_seed)
-        pos = rng.random((n, 2))
-        d = np.linalg.norm(pos[:, None, :] - pos[None, :, :], axis=-1)
-        edges = {(u, v) for u in range(n) for v in range(u + 1, n) if d[u, v] <= cfg.radius}
+        edges = _geometric_edges(rng.random((n, 2)), cfg.radius)
     elif kind == "edges":
         edges = {(min(u, v), max(u, v)) for u, v in cfg.edges}
     else:  # pragma: no cover - the config rejects other kinds
         raise ValueError(f"kind: unknown topology {kind!r}")
     return sorted(edges)
+
+
+_NEAR = ((0, 0), (1, -1), (1, 0), (1, 1), (0, 1))
+"""Cell offsets whose pairs a cell tests: itself and half its neighbours (each pair once)."""
+
+
+def _geometric_edges(pos: np.ndarray, radius: float) -> set[tuple[int, int]]:
+    """Pairs within ``radius``, found through cells of side ``radius`` (a pair can only join
+    points of the same or adjacent cells), so the work grows with the links, not with n^2."""
+    cells = np.floor(pos / radius).astype(np.int64)
+    buckets: dict[tuple[int, int], np.ndarray] = {}
+    if len(pos):
+        _, first, inverse = np.unique(cells, axis=0, return_index=True, return_inverse=True)
+        order = np.argsort(inverse.ravel(), kind="stable")  # point ids grouped by cell, sorted
+        bounds = np.cumsum(np.bincount(inverse.ravel()))[:-1]
+        for start, ids in zip(first, np.split(order, bounds), strict=True):
+            buckets[(int(cells[start, 0]), int(cells[start, 1]))] = ids
+    edges: set[tuple[int, int]] = set()
+    for (cx, cy), here in buckets.items():
+        for dx, dy in _NEAR:
+            there = buckets.get((cx + dx, cy + dy))
+            if there is None:
+                continue
+            if (dx, dy) == (0, 0):
+                iu, ju = np.triu_indices(len(here), k=1)
+                a, b = here[iu], here[ju]
+            else:
+                a, b = np.repeat(here, len(there)), np.tile(there, len(here))
+            u, v = np.minimum(a, b), np.maximum(a, b)
+            near = np.linalg.norm(pos[u] - pos[v], axis=-1) <= radius
+            edges.update(zip(u[near].tolist(), v[near].tolist(), strict=True))
+    return edges
+
+
+def pairs_to_test(cfg: TopologyConfig) -> int:
+    """About how many point pairs building the graph tests (geometric), or its links."""
+    n = cfg.n_agents
+    if cfg.kind == "geometric":  # pairs in the same or adjacent cells of side radius
+        return int(n * n * min(1.0, 4.5 * cfg.radius * cfg.radius)) // 2
+    if cfg.kind == "full":
+        return n * (n - 1) // 2
+    if cfg.kind == "edges":
+        return len(cfg.edges)
+    return 2 * n
+
+
+MAX_PAIRS = 200_000_000
+"""The most point pairs a geometric topology may test (a few minutes and GiB to build)."""
+
+CONNECTED_BY_RULE = frozenset({"full", "line", "ring", "star", "grid"})
+"""Topology kinds connected by construction: validating them needs no graph."""
+
+
+def check(cfg: TopologyConfig) -> None:
+    """Raise ``ValueError`` ("field: problem") if the topology cannot be built or is
+    disconnected, without building a graph that a rule describes (cheap for any n)."""
+    if cfg.kind == "grid":
+        _grid_shape(cfg)
+    if cfg.kind in CONNECTED_BY_RULE:
+        return
+    neighbours(cfg)
 
 
 def neighbours(cfg: TopologyConfig) -> Neighbours:

@@ -151,9 +151,7 @@ class Lockstep:
         except ValueError as exc:
             fld, _, problem = str(exc).partition(": ")
             raise ConfigError(f"network.{fld}", problem) from None
-        horizon = max(sc.network.schedule.tuple_queue, sc.network.routing.relay_max_age)
-        horizon += sc.network.delay_slots // sc.network.slots_per_step + 4
-        self.store = TupleStore(spec.obs_dims, spec.act_dims, horizon)
+        self.store = TupleStore(spec.obs_dims, spec.act_dims, store_rows(sc))
         #: version of origin j held by receiver i (-1: the random initial copy)
         self.copies = np.full((spec.n_agents, spec.n_agents), -1, dtype=np.int64)
         self.epoch_rows: list[dict[str, Any]] = []
@@ -281,6 +279,14 @@ class Lockstep:
         return pd.DataFrame(self.epoch_rows)
 
 
+def store_rows(sc: Scenario) -> int:
+    """Rows of the tuple store: the network's horizon (what can still arrive, bounded by the
+    run's length: a longer ring changes nothing) and a margin for the step in progress."""
+    from channels.network import horizon_steps
+
+    return horizon_steps(sc.network, sc.slots) + 2
+
+
 CHECKPOINT = "checkpoint.pt"
 LEARNERS = "learners.pt"
 
@@ -355,13 +361,13 @@ def _load_generation(sc: Scenario, path: Path) -> Lockstep:
     # else a checkpoint of an earlier version, whose arrays hold the whole logs; the next
     # checkpoint then writes them all as its first part
     load_network_state(ls.net, meta["network"], arrays)
-    for name in ("s", "a", "s2"):
+    for name in ("s", "a", "s2", "r"):
         if f"store/{name}" in tensors:
-            getattr(ls.store, name)[...] = tensors[f"store/{name}"].numpy()
+            saved = tensors[f"store/{name}"].numpy()
         else:  # an earlier version kept one array per agent
             per_agent = [tensors[f"store/{name}/{i}"].numpy() for i in range(ls.spec.n_agents)]
-            getattr(ls.store, name)[...] = np.concatenate(per_agent, axis=1)
-    ls.store.r[...] = tensors["store/r"].numpy()
+            saved = np.concatenate(per_agent, axis=1)
+        _restore_ring(getattr(ls.store, name), saved, ls.steps_done)
     ls.copies[...] = tensors["copies"].numpy()
     ls.learners.load_state_dict(blob["learners"])
     ls.task_rng.bit_generator.state = meta["task_rng"]
@@ -371,6 +377,18 @@ def _load_generation(sc: Scenario, path: Path) -> Lockstep:
     ls.epoch_rows = meta["epoch_rows"]
     ls.train_time = meta["train_time"]
     return ls
+
+
+def _restore_ring(ring: np.ndarray, saved: np.ndarray, done: int) -> None:
+    """Copy a checkpointed ring (row ``m % len``) into ``ring``, which an earlier version may
+    have sized differently: the newest steps that fit both, each to its own row."""
+    if saved.shape == ring.shape:
+        ring[...] = saved
+        return
+    if saved.shape[1:] != ring.shape[1:]:
+        raise ConfigError("--resume", "the checkpoint's tuple store does not fit this scenario")
+    steps = np.arange(max(0, done + 2 - min(len(ring), len(saved))), done + 2)
+    ring[steps % len(ring)] = saved[steps % len(saved)]
 
 
 def run_learning(

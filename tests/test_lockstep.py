@@ -186,6 +186,37 @@ def test_resume_from_a_checkpoint_of_an_earlier_version(tmp_path: Path) -> None:
         )
 
 
+@pytest.mark.parametrize("rows", [40, 2000])
+def test_resume_with_a_tuple_store_sized_otherwise(tmp_path: Path, rows: int) -> None:
+    """Earlier versions sized the store's ring without bounding it by the run's length:
+    a checkpoint with a longer (or shorter, yet long enough) ring resumes to the same
+    results."""
+    import torch
+
+    sc = scenario(
+        {"kind": "bernoulli", "p": 0.4, "bits_per_slot": 15000}, steps=200, train=LEARN_CKPT
+    )
+    run_learning(sc, tmp_path / "full", progress=False)
+    cut = tmp_path / "cut"
+    crash_at(sc, cut, 160)
+    ckpt = cut / "checkpoint.pt"
+    blob = read_checkpoint(ckpt)
+    done = json.loads(blob["meta"])["steps_done"]
+    for name in ("s", "a", "s2", "r"):
+        ring = blob["tensors"][f"store/{name}"]
+        other = torch.full((rows, *ring.shape[1:]), float("nan"))
+        steps = torch.arange(max(0, done + 2 - min(rows, len(ring))), done + 2)
+        other[steps % rows] = ring[steps % len(ring)]
+        blob["tensors"][f"store/{name}"] = other
+    torch.save(blob, ckpt)
+    (cut / "checkpoint.pt.prev").unlink()
+    run_learning(sc, cut, resume=True, progress=False)
+    for name in ("epochs.parquet", "aoi.parquet", "deliveries.parquet"):
+        pd.testing.assert_frame_equal(
+            pd.read_parquet(tmp_path / "full" / name), pd.read_parquet(cut / name)
+        )
+
+
 def test_resume_after_kill_equals_uninterrupted(tmp_path: Path) -> None:
     """Run to a checkpoint, 'crash', resume: results equal an uninterrupted run."""
     sc = scenario(
