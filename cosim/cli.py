@@ -31,11 +31,31 @@ def _scenario(args: argparse.Namespace):  # type: ignore[no-untyped-def]
     return load_scenario(path, args.set or [])
 
 
+def _limits(args: argparse.Namespace, out: Path) -> tuple[int, int]:
+    """``--max-memory`` / ``--max-disk`` in bytes (defaults: 80 % of RAM, 90 % of free disk)."""
+    from cosim import resources
+
+    mem = getattr(args, "max_memory", None)
+    disk = getattr(args, "max_disk", None)
+    return (
+        resources.default_max_memory()
+        if mem is None
+        else resources.parse_size(mem, "--max-memory"),
+        resources.default_max_disk(out)
+        if disk is None
+        else resources.parse_size(disk, "--max-disk"),
+    )
+
+
 def cmd_validate(args: argparse.Namespace) -> int:
+    from cosim import resources
     from cosim.scenario import dump_scenario
 
     sc = _scenario(args)
     sys.stdout.write(dump_scenario(sc))
+    limits = _limits(args, Path(args.out) if args.out else Path("runs") / sc.name)
+    sys.stdout.write("\n".join(resources.summary_lines(sc, *limits)) + "\n")
+    resources.check_limits(sc, *limits)
     return 0
 
 
@@ -74,10 +94,12 @@ def cmd_check(args: argparse.Namespace) -> int:
 
 def cmd_run(args: argparse.Namespace) -> int:
     from cosim import stopping
+    from cosim.resources import check_limits
     from cosim.runner import run_to_dir
 
     sc = _scenario(args)
     out = Path(args.out) if args.out else Path("runs") / sc.name
+    check_limits(sc, *_limits(args, out))
     try:
         with stopping.handling():
             summary = run_to_dir(
@@ -184,8 +206,22 @@ def parser() -> argparse.ArgumentParser:
             help="override a dotted key, e.g. network.channel.p=0.0183",
         )
 
+    def limit_args(sp: argparse.ArgumentParser) -> None:
+        sp.add_argument(
+            "--max-memory",
+            metavar="SIZE",
+            help="refuse runs estimated to need more memory, e.g. 8G (default: 80%% of RAM)",
+        )
+        sp.add_argument(
+            "--max-disk",
+            metavar="SIZE",
+            help="refuse runs whose outputs would take more, e.g. 50G "
+            "(default: 90%% of the free space)",
+        )
+
     sp = sub.add_parser("run", help="run a scenario and write its results")
     scenario_args(sp)
+    limit_args(sp)
     sp.add_argument("--out", help="result directory (default: runs/<name>)")
     sp.add_argument(
         "--resume", action="store_true", help="continue from the last checkpoint in --out"
@@ -193,8 +229,12 @@ def parser() -> argparse.ArgumentParser:
     sp.add_argument("--quiet", action="store_true", help="no progress bar")
     sp.set_defaults(func=cmd_run)
 
-    sp = sub.add_parser("validate", help="check a scenario and print the resolved config")
+    sp = sub.add_parser(
+        "validate", help="check a scenario; print the resolved config and its estimated needs"
+    )
     scenario_args(sp)
+    limit_args(sp)
+    sp.add_argument("--out", help="where the run would write (for the disk limit)")
     sp.set_defaults(func=cmd_validate)
 
     sp = sub.add_parser(
