@@ -18,6 +18,8 @@ from cosim.evaluation import BASELINE_EPISODES
 EXIT_USER_ERROR = 2
 EXIT_DIVERGED = 3
 """A learning run stopped on a non-finite number; its finished epochs were written."""
+EXIT_NO_SPACE = 4
+"""The disk (or quota) filled up while writing; no run was left looking complete."""
 
 
 def default_scenario_path() -> Path:
@@ -94,11 +96,13 @@ def cmd_check(args: argparse.Namespace) -> int:
 
 def cmd_run(args: argparse.Namespace) -> int:
     from cosim import stopping
+    from cosim.outputs import check_writable
     from cosim.resources import check_limits
     from cosim.runner import run_to_dir
 
     sc = _scenario(args)
     out = Path(args.out) if args.out else Path("runs") / sc.name
+    check_writable(out)
     check_limits(sc, *_limits(args, out))
     try:
         with stopping.handling():
@@ -137,8 +141,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 def cmd_sweep(args: argparse.Namespace) -> int:
     from cosim import stopping
+    from cosim.outputs import check_writable
     from cosim.sweep import run_sweep
 
+    check_writable(Path(args.out))
     with stopping.handling():
         result = run_sweep(
             Path(args.file),
@@ -290,6 +296,21 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
+def _write_failure(exc: OSError) -> int | None:
+    """One line for a write the filesystem refused (full, read-only, no permission); None
+    for any other OSError (a bug, shown with its traceback)."""
+    import errno
+
+    where = f" writing {exc.filename}" if exc.filename else ""
+    if exc.errno in (errno.ENOSPC, errno.EDQUOT):
+        print(f"error: --out: no space left{where}; free some and resume", file=sys.stderr)
+        return EXIT_NO_SPACE
+    if exc.errno in (errno.EROFS, errno.EACCES, errno.EPERM):
+        print(f"error: --out: cannot write{where}: {exc.strerror}", file=sys.stderr)
+        return EXIT_USER_ERROR
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     try:
@@ -300,6 +321,11 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    except OSError as exc:
+        code = _write_failure(exc)
+        if code is None:
+            raise
+        return code
     except Exception as exc:
         from cosim.divergence import RunDiverged
 

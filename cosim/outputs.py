@@ -11,6 +11,20 @@ from typing import Any
 import pandas as pd
 
 
+def check_writable(out: Path) -> None:
+    """Fail at once, in one line, when ``out`` cannot take files (a read-only filesystem, no
+    permission, a file in the way), rather than after the run has computed its results."""
+    from cosim.configload import ConfigError
+
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(prefix=".write-probe.", dir=out)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise ConfigError("--out", f"{out} cannot be written: {exc.strerror or exc}") from None
+
+
 def atomic_write_bytes(path: Path, data: bytes, *, durable: bool = False) -> None:
     """Write to a temporary file beside ``path``, then rename: a reader sees the old file
     or the whole new one, never a part. ``durable`` also flushes it to disk before the
