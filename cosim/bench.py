@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 import time
 from typing import Any
 
@@ -140,3 +141,77 @@ def bench_train(steps: int = 200, agents: int = 2) -> dict[str, Any]:
     from learners.bench import train_bench
 
     return train_bench(steps=steps, n_agents=agents)
+
+
+# case: (scenario builder, steps) of the long-run memory benchmark
+MEMORY_CASES: dict[str, tuple[Any, int]] = {
+    "paper-2agent-e4": (_paper_2agent, 1_000_000),
+    "grid8x8-flooding-e1": (_grid64, 100_000),
+}
+
+
+def _rss_bytes() -> int:
+    """Resident set size of this process now (Linux ``/proc``; 0 elsewhere)."""
+    try:
+        with open("/proc/self/statm") as fh:
+            return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+    except (OSError, ValueError, IndexError):
+        return 0
+
+
+def memory_profile(data: dict[str, Any], stretches: int = 20) -> dict[str, Any]:
+    """Run a network-only scenario in ``stretches`` as ``cosim run`` does (compacting the
+    logs between them) and record the RSS after each: the logs kept in memory are what
+    grows. Meant to run in a fresh process (see :func:`bench_memory`)."""
+    sc = scenario_from_dict(data)
+    net = build_traffic_network(sc)
+    if getattr(net, "engine", "simpy") == "compiled":
+        from channels.compiled import warm_up
+
+        warm_up()
+    k = sc.network.slots_per_step
+    marks = [max(1, sc.steps * (i + 1) // stretches) for i in range(stretches)]
+    rss, rows = [], []
+    for step in marks:
+        net.run_slots(step * k)
+        net.compact_logs()
+        rss.append(_rss_bytes())
+        rows.append((len(net.deliveries), len(net.aoi)))
+    warm = stretches // 10  # after the first tenth: kernels, buffers, the first blocks
+    grown = rss[-1] - rss[warm]
+    logged = sum(rows[-1]) - sum(rows[warm])
+    # what the logs' new rows take as compact int64 records (88 and 40 bytes)
+    logs = (rows[-1][0] - rows[warm][0]) * 88 + (rows[-1][1] - rows[warm][1]) * 40
+    beyond = grown - logs
+    return {
+        "case": sc.name,
+        "engine": getattr(net, "engine", "simpy"),
+        "steps": sc.steps,
+        "record_deliveries": sc.network.record_deliveries,
+        "delivery_rows": rows[-1][0],
+        "aoi_rows": rows[-1][1],
+        "rss_mib_after_warmup": round(rss[warm] / 2**20, 1),
+        "rss_mib_end": round(rss[-1] / 2**20, 1),
+        "rss_growth_mib": round(grown / 2**20, 1),
+        "growth_bytes_per_logged_row": round(grown / logged, 1) if logged else None,
+        "compact_log_growth_mib": round(logs / 2**20, 1),
+        "growth_beyond_logs_mib": round(beyond / 2**20, 1),
+        "flat": grown <= 0.05 * rss[warm],
+        "flat_beyond_logs": beyond <= 0.05 * rss[warm],
+    }
+
+
+def bench_memory(quick: bool = False) -> list[dict[str, Any]]:
+    """Peak-RSS lines of long network-only runs, with the delivery log on and off, each in
+    a fresh process (so one case's memory does not carry into the next)."""
+    import concurrent.futures as cf
+    import multiprocessing as mp
+
+    lines = []
+    for make, steps in MEMORY_CASES.values():
+        for record in (True, False):
+            data = make(steps // 20 if quick else steps)
+            data["network"]["record_deliveries"] = record
+            with cf.ProcessPoolExecutor(1, mp_context=mp.get_context("spawn")) as ex:
+                lines.append(ex.submit(memory_profile, data).result())
+    return lines

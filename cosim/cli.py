@@ -125,6 +125,12 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
+    if args.what == "memory":
+        from cosim.bench import bench_memory
+
+        for line in bench_memory(quick=args.quick):
+            print(json.dumps(line), flush=True)
+        return 0
     if args.what == "network":
         from cosim.bench import bench_network
 
@@ -250,8 +256,8 @@ def parser() -> argparse.ArgumentParser:
     sp.set_defaults(func=cmd_check)
 
     sp = sub.add_parser("bench", help="print speed figures as JSON lines")
-    sp.add_argument("what", choices=("network", "train"))
-    sp.add_argument("--quick", action="store_true", help="shorter network cases")
+    sp.add_argument("what", choices=("network", "train", "memory"))
+    sp.add_argument("--quick", action="store_true", help="shorter network and memory cases")
     sp.add_argument("--steps", type=int, default=200, help="timed training steps")
     sp.add_argument("--agents", type=int, default=2, help="agents of the training step (paper: 2)")
     sp.set_defaults(func=cmd_bench)
