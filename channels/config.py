@@ -32,7 +32,7 @@ class TopologyConfig:
         default=0.35, metadata=_doc("link radius in the unit square (geometric only)", gt=0.0)
     )
     placement_seed: int = field(
-        default=0, metadata=_doc("seed of the random node placement (geometric only)")
+        default=0, metadata=_doc("seed of the random node placement (geometric only)", ge=0)
     )
     edges: tuple[tuple[int, int], ...] = field(
         default=(), metadata=_doc("explicit undirected edges (edges only)")

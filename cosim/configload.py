@@ -12,12 +12,13 @@ dotted path of the offending field.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 import re
 import types
 import typing
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from typing import Any, get_args, get_origin
 
 import yaml
@@ -27,9 +28,59 @@ class ConfigError(ValueError):
     """A user mistake in a scenario: ``path`` is the dotted field, ``problem`` what is wrong."""
 
     def __init__(self, path: str, problem: str) -> None:
-        self.path = path or "<root>"
-        self.problem = problem
-        super().__init__(f"{self.path}: {problem}")
+        self.path = _printable(str(path))[:_MAX_TEXT] or "<root>"
+        text = " ".join(line.strip() for line in str(problem).splitlines() if line.strip())
+        self.problem = text if len(text) <= _MAX_TEXT else text[: _MAX_TEXT - 5] + " ..."
+        super().__init__(f"{self.path}: {self.problem}")
+
+
+_MAX_TEXT = 500
+"""Longest path or problem kept: a whole huge value quoted back is no help on one line."""
+
+
+def _printable(text: str) -> str:
+    """``text`` with control characters escaped, so that a user's key stays on one line."""
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+
+
+class _StrictLoader(yaml.SafeLoader):
+    """PyYAML's safe loader, refusing a key given twice in one mapping (YAML forbids it;
+    PyYAML keeps the last one, so a second ``network:`` section would silently win)."""
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
+        seen: set[Any] = set()
+        for key_node, _ in node.value:
+            if not isinstance(key_node, yaml.ScalarNode) or key_node.tag.endswith(":merge"):
+                continue  # a ``<<`` merge may be overridden; other keys are checked by PyYAML
+            key = self.construct_object(key_node)
+            if key in seen:
+                raise yaml.constructor.ConstructorError(
+                    "while constructing a mapping",
+                    node.start_mark,
+                    f"found duplicate key {key!r}",
+                    key_node.start_mark,
+                )
+            seen.add(key)
+        return super().construct_mapping(node, deep=deep)
+
+
+def load_yaml(text: str) -> Any:
+    """One YAML document as plain data, like ``yaml.safe_load`` but refusing duplicate keys."""
+    return yaml.load(text, Loader=_StrictLoader)
+
+
+@contextlib.contextmanager
+def section_errors(section: str) -> Iterator[None]:
+    """Turn a ``"field: problem"`` ValueError raised while building ``section`` (what only
+    building finds: an env that will not import, a column the global state lacks) into
+    the one-line ConfigError of that section's field; other errors pass unchanged."""
+    try:
+        yield
+    except ValueError as exc:
+        fld, sep, problem = str(exc).partition(": ")
+        if not sep or not fld.replace("_", "").replace(".", "").isalnum():
+            raise
+        raise ConfigError(f"{section}.{fld}", problem) from None
 
 
 _E_POWER = re.compile(r"^\s*e\^\(?\s*([-+]?\d+(?:\.\d*)?)\s*\)?\s*$")
@@ -53,8 +104,14 @@ def _parse_float_text(text: str) -> float | None:
         return None
 
 
+_WANTED = {int: "an integer", float: "a number", str: "a string", bool: "true or false"}
+
+
 def _type_name(tp: Any) -> str:
-    return getattr(tp, "__name__", str(tp))
+    """What a value of ``tp`` is called in an error: ``must be <this>``."""
+    if tp in _WANTED:
+        return _WANTED[tp]
+    return "a " + getattr(tp, "__name__", str(tp))
 
 
 def _is_config_class(tp: Any) -> bool:
@@ -94,7 +151,7 @@ def _coerce(value: Any, tp: Any, path: str) -> Any:
             raise ConfigError(path, f"must be one of {', '.join(map(str, choices))}, got {value!r}")
         return value
     if value is None:
-        raise ConfigError(path, f"must be a {_type_name(tp)}, got null")
+        raise ConfigError(path, f"must be {_type_name(tp)}, got null")
     if _registry(tp) is not None or _is_config_class(tp):
         return build(tp, value, path)
     if tp is bool:
@@ -191,7 +248,7 @@ def build(cls: type, data: Any, path: str = "") -> Any:
         kind = data.pop("kind", getattr(cls, "DEFAULT_KIND", None))
         if kind is None:
             raise ConfigError(_join(path, "kind"), f"is required (one of {', '.join(sorted(reg))})")
-        if kind not in reg:
+        if not isinstance(kind, str) or kind not in reg:
             raise ConfigError(
                 _join(path, "kind"), f"unknown kind {kind!r} (one of {', '.join(sorted(reg))})"
             )
@@ -202,10 +259,10 @@ def build(cls: type, data: Any, path: str = "") -> Any:
         data.pop("kind")
     hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
-    unknown = sorted(set(data) - set(fields))
+    unknown = sorted(set(data) - set(fields), key=str)  # YAML keys need not be strings
     if unknown:
         known = ", ".join(sorted(fields)) or "none"
-        raise ConfigError(_join(path, unknown[0]), f"unknown key (known: {known})")
+        raise ConfigError(_join(path, str(unknown[0])), f"unknown key (known: {known})")
     kwargs: dict[str, Any] = {}
     for name, f in fields.items():
         sub = _join(path, name)
@@ -287,6 +344,7 @@ __all__ = [
     "ConfigError",
     "apply_override",
     "build",
+    "load_yaml",
     "parse_override",
     "to_dict",
 ]

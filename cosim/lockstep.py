@@ -32,7 +32,7 @@ from channels.intervals import Run
 from cosim import checkpoints, stopping
 from cosim.analytics import aoi_frame
 from cosim.checkpoints import damaged, read_sealed
-from cosim.configload import ConfigError
+from cosim.configload import ConfigError, section_errors
 from cosim.divergence import Diverged, RunDiverged, check_actions, check_metrics
 from cosim.netrun import (
     LogParts,
@@ -110,8 +110,9 @@ class Lockstep:
         torch.set_num_threads(sc.train.threads)
         self.sc = sc
         ss = seeds(sc.seed)
-        self.task = build_task(sc.task)
-        self.eval_task = build_task(sc.task)
+        with section_errors("task"):
+            self.task = build_task(sc.task)
+            self.eval_task = build_task(sc.task)
         spec = self.task.spec
         if spec.n_agents != sc.n_agents:
             raise ConfigError(
@@ -122,7 +123,8 @@ class Lockstep:
         self.task_rng = np.random.default_rng(ss["task"])
         self.eval_rng = np.random.default_rng(ss["extra"])
         learner_seed = int(ss["learner"].generate_state(1)[0])
-        self.learners = build_learners(sc.learner, spec.obs_dims, spec.act_dims, learner_seed)
+        with section_errors("learner"):
+            self.learners = build_learners(sc.learner, spec.obs_dims, spec.act_dims, learner_seed)
         enc = sc.network.encoding
         budget = sc.network.channel.budget_bits
         sizes = [

@@ -16,9 +16,13 @@ def check_writable(out: Path) -> None:
     permission, a file in the way), rather than after the run has computed its results."""
     from cosim.configload import ConfigError
 
+    here = out
+    while not here.exists() and here != here.parent:  # creates nothing: the run will
+        here = here.parent
     try:
-        out.mkdir(parents=True, exist_ok=True)
-        fd, probe = tempfile.mkstemp(prefix=".write-probe.", dir=out)
+        if not here.is_dir():
+            raise NotADirectoryError(20, "Not a directory", str(here))
+        fd, probe = tempfile.mkstemp(prefix=".write-probe.", dir=here)
         os.close(fd)
         os.unlink(probe)
     except OSError as exc:

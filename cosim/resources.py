@@ -22,7 +22,7 @@ import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
-from cosim.configload import ConfigError
+from cosim.configload import ConfigError, section_errors
 from cosim.scenario import Scenario
 
 __all__ = [
@@ -126,7 +126,8 @@ def _learning_needs(sc: Scenario) -> list[Need]:
     from cosim.lockstep import store_rows
     from cosim.tasks import build_task
 
-    spec = build_task(sc.task).spec
+    with section_errors("task"):
+        spec = build_task(sc.task).spec
     n = spec.n_agents
     # with many agents the global state, hence the replay rows and the critics, grow with
     # the number of agents: that is the key to change, not the sizes of one agent's part

@@ -21,16 +21,31 @@ from typing import Any
 import yaml
 
 from channels.config import NetworkConfig
-from cosim.configload import ConfigError, apply_override, build, parse_override, to_dict
+from cosim.configload import (
+    ConfigError,
+    apply_override,
+    build,
+    load_yaml,
+    parse_override,
+    to_dict,
+)
 
 
 @dataclass(frozen=True)
 class TrafficConfig:
     """Network-only stand-in for learners: what each agent produces every step."""
 
-    policy_params: int = field(default=986, metadata={"doc": "values per policy vector", "ge": 0})
+    policy_params: int = field(
+        default=986,
+        metadata={"doc": "values per policy vector (0: no policies, tuples only)", "ge": 0},
+    )
     state_dim: int = field(
-        default=6, metadata={"doc": "local state size (tuple = 2*state + action)", "ge": 0}
+        default=6,
+        metadata={
+            "doc": "local state size (tuple = 2*state + action; state and action 0: no "
+            "tuples, policies only; all three 0 is an error)",
+            "ge": 0,
+        },
     )
     action_dim: int = field(default=2, metadata={"doc": "local action size", "ge": 0})
     sources: tuple[int, ...] | None = field(
@@ -159,9 +174,9 @@ def scenario_from_dict(data: Any) -> Scenario:
     """Validate raw scenario data; raise ``ConfigError`` naming the dotted field."""
     if not isinstance(data, dict):
         raise ConfigError("<root>", f"a scenario must be a mapping, got {type(data).__name__}")
-    unknown = sorted(set(data) - SECTIONS)
+    unknown = sorted(set(data) - SECTIONS, key=str)  # YAML keys need not be strings
     if unknown:
-        raise ConfigError(unknown[0], f"unknown key (known: {', '.join(sorted(SECTIONS))})")
+        raise ConfigError(str(unknown[0]), f"unknown key (known: {', '.join(sorted(SECTIONS))})")
     import_plugins(data.get("plugins"))
     plain = {k: v for k, v in data.items() if k not in ("task", "learner", "sweep")}
     base = build(Scenario, plain)
@@ -182,6 +197,15 @@ def scenario_from_dict(data: Any) -> Scenario:
         )
     if learner is None and traffic is None:
         traffic = TrafficConfig()
+    if (
+        traffic is not None
+        and traffic.policy_params == traffic.state_dim == traffic.action_dim == 0
+    ):
+        raise ConfigError(
+            "traffic.policy_params",
+            "0 with state_dim and action_dim 0 leaves nothing to send "
+            "(a silent network is sources: [])",
+        )
     n = base.network.topology.n_agents
     if traffic is not None and traffic.sources is not None:
         for k, s in enumerate(traffic.sources):
@@ -206,10 +230,18 @@ def scenario_from_dict(data: Any) -> Scenario:
 def _check_network(net: NetworkConfig, traffic: TrafficConfig | None) -> None:
     """Checks that need the whole network: connectivity, grid shape, packet sizes."""
     from channels.encoding import ItemSizes, check_sizes
-    from channels.topology import neighbours
+    from channels.topology import MAX_PAIRS, check, pairs_to_test
 
+    topo = net.topology
+    if topo.kind == "geometric" and pairs_to_test(topo) > MAX_PAIRS:
+        raise ConfigError(
+            "network.topology.n_agents",
+            f"a geometric topology of {topo.n_agents} agents within radius {topo.radius} "
+            f"tests about {pairs_to_test(topo):.2g} point pairs (at most {MAX_PAIRS:.0e}); "
+            "lower n_agents or radius",
+        )
     try:
-        neighbours(net.topology)
+        check(topo)
     except ValueError as exc:
         fld, _, problem = str(exc).partition(": ")
         raise ConfigError(f"network.topology.{fld}", problem) from None
@@ -309,7 +341,9 @@ def read_yaml(path: str | Path) -> dict[str, Any]:
     except OSError as exc:
         raise ConfigError(str(p), f"cannot be read: {exc.strerror or exc}") from None
     try:
-        data = yaml.safe_load(text)
+        data = load_yaml(text)
+    except RecursionError:
+        raise ConfigError(str(p), "not valid YAML: nested too deeply") from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" (line {mark.line + 1})" if mark is not None else ""

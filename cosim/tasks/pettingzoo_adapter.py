@@ -70,7 +70,12 @@ def _make_env(cfg: PettingZooConfig) -> Any:
     factory = getattr(module, "parallel_env", None)
     if not callable(factory):
         raise ValueError(f"env: module {cfg.env!r} has no parallel_env()")
-    return factory(**cfg.kwargs)
+    try:
+        return factory(**cfg.kwargs)
+    except Exception as exc:  # the env's own complaint about its arguments
+        raise ValueError(
+            f"kwargs: {cfg.env}.parallel_env(**{cfg.kwargs!r}) failed: {type(exc).__name__}: {exc}"
+        ) from exc
 
 
 def _env_max_cycles(env: Any) -> int | None:

@@ -1,0 +1,3 @@
+# expect: the file is empty
+# nothing but comments here
+

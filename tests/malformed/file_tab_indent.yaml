@@ -1,0 +1,4 @@
+# expect: not valid YAML (line
+name: x
+network:
+	topology: {kind: full}

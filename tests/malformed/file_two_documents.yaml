@@ -1,0 +1,4 @@
+# expect: not valid YAML
+steps: 5
+---
+steps: 6

@@ -1,0 +1,3 @@
+# expect: a scenario must be a mapping
+- network
+- traffic

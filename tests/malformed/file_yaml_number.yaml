@@ -1,0 +1,2 @@
+# expect: a scenario must be a mapping
+42

@@ -1,0 +1,2 @@
+# expect: a scenario must be a mapping
+just a sentence, not sections

@@ -1,0 +1,8 @@
+# expect: network.channel.max_retries
+name: malformed
+seed: 0
+steps: 5
+traffic: {policy_params: 100, state_dim: 6, action_dim: 2}
+network:
+  topology: {kind: full, n_agents: 2}
+  channel: {kind: erasure, ack: true, max_retries: -1}

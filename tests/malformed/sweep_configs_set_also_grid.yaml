@@ -1,0 +1,11 @@
+# expect: sweep.configs[0].set.network.channel.p
+name: malformed
+seed: 0
+steps: 5
+traffic: {policy_params: 100, state_dim: 6, action_dim: 2}
+network:
+  topology: {kind: full, n_agents: 2}
+  channel: {kind: bernoulli, p: 0.5, bits_per_slot: 15000}
+sweep:
+  grid: {network.channel.p: [0.1, 0.2]}
+  configs: [{label: a, set: {network.channel.p: 0.3}}]

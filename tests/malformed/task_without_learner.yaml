@@ -1,0 +1,9 @@
+# expect: learner
+name: malformed
+seed: 0
+steps: 5
+network:
+  topology: {kind: full, n_agents: 2}
+  channel: {kind: ideal}
+task: {kind: spread, n_agents: 2, n_landmarks: 3, horizon: 5}
+train: {eval_every: 0, eval_episodes: 1}
