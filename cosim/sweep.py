@@ -25,6 +25,9 @@ line, not a failed run hours later. Backends share one code path, a
 process, for debugging) or a Dask cluster (``Client(address).get_executor()``; its workers
 must import ``cosim`` and see OUT on shared storage; ``--workers`` is then the cluster's
 business). Parallel learning runs use one torch/BLAS thread each.
+
+One sweep at a time writes into OUT: it holds ``OUT/.sweep.lock`` while it runs (see
+:func:`sweep_lock`), and a second sweep into the same OUT refuses with one error line.
 """
 
 from __future__ import annotations
@@ -38,7 +41,9 @@ import json
 import os
 import re
 import shutil
+import socket
 import sys
+import time
 import traceback
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
@@ -47,7 +52,7 @@ from typing import Any
 
 import yaml
 
-from cosim import stopping
+from cosim import checkpoints, stopping
 from cosim.configload import ConfigError, apply_override, build, to_dict
 from cosim.divergence import RunDiverged
 from cosim.outputs import write_json, write_text
@@ -56,6 +61,7 @@ from cosim.runner import run_to_dir
 from cosim.scenario import Scenario, dump_scenario, read_yaml, scenario_from_dict, with_overrides
 
 INDEX = "sweep.json"
+LOCK = ".sweep.lock"
 _KEY = re.compile(r"[A-Za-z_]\w*(\.[A-Za-z_]\w*)*")
 _UNSAFE = re.compile(r"[^A-Za-z0-9._=,+^-]+")
 _MAX_NAME = 100
@@ -320,14 +326,17 @@ def _one_thread() -> None:
 
 
 def _has_checkpoint(learning: bool, d: Path) -> bool:
-    """Whether a partial run left a checkpoint (then it continues from there)."""
+    """Whether a partial run left a checkpoint (then it continues from there): either
+    generation, since a kill while a checkpoint is rotated leaves only the previous one."""
+    from cosim import checkpoints
+
     if learning:
         from cosim.lockstep import CHECKPOINT
 
-        return (d / CHECKPOINT).is_file()
+        return checkpoints.exists(d / CHECKPOINT)
     from cosim.netrun import NET_CHECKPOINT
 
-    return (d / NET_CHECKPOINT).is_file()
+    return checkpoints.exists(d / NET_CHECKPOINT)
 
 
 def _run_or_continue(sc: Scenario, out: Path) -> dict[str, Any]:
@@ -459,6 +468,7 @@ def _scan(specs: list[RunSpec], out: Path) -> tuple[list[RunSpec], set[str]]:
                     str(d),
                     "holds a finished run of a different config; use another --out or delete it",
                 )
+            checkpoints.tidy_finished(d)  # what a kill during its last writes left
             done.add(spec.id)
             continue
         if d.exists():
@@ -553,6 +563,148 @@ def _warm_kernels(todo: list[Any]) -> None:
         warm_up()
 
 
+# ---------------------------------------------------------------------------- the lock
+_HELD: set[str] = set()
+"""The lock files this process holds (a lock naming this pid is otherwise a stale one)."""
+
+
+def _holder(path: Path) -> tuple[bytes, dict[str, Any] | None] | None:
+    """The lock's raw content and holder (None: unreadable), or None when there is no lock.
+
+    A lock just created may not be written yet: unreadable content is read again for a
+    moment before it counts as garbage."""
+    raw = b""
+    for _ in range(10):
+        try:
+            raw = path.read_bytes()
+        except FileNotFoundError:
+            return None
+        except OSError:
+            raw = b""
+        try:
+            holder = json.loads(raw)
+        except ValueError:
+            holder = None
+        if (
+            isinstance(holder, dict)
+            and type(holder.get("pid")) is int
+            and holder["pid"] > 0
+            and isinstance(holder.get("host"), str)
+        ):
+            return raw, holder
+        time.sleep(0.05)
+    return raw, None
+
+
+def _gone(path: Path, holder: dict[str, Any]) -> bool:
+    """Whether the holder is a process of this host that no longer runs."""
+    if holder["host"] != socket.gethostname():
+        return False  # cannot be checked from here
+    pid = holder["pid"]
+    if pid == os.getpid():  # e.g. a container restarted with the same pids
+        return str(path.absolute()) not in _HELD
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    except PermissionError:  # another user's process
+        return False
+    return False
+
+
+def _describe(holder: dict[str, Any]) -> str:
+    return f"pid {holder['pid']} on {holder['host']}, started {holder.get('started', '?')}"
+
+
+def _take_over(path: Path, seen: bytes) -> bool:
+    """Remove the stale lock ``path`` if it still holds ``seen``: it is moved aside first,
+    so that of two sweeps taking it over at once only one removes it, and a fresh lock
+    moved aside by mistake is put back."""
+    aside = path.with_name(f"{path.name}.{os.getpid()}.stale")
+    try:
+        os.replace(path, aside)
+    except FileNotFoundError:
+        return False  # another sweep removed it first
+    try:
+        if aside.read_bytes() != seen:  # another sweep took it over meanwhile
+            with contextlib.suppress(OSError):  # unless a third one holds it by now
+                os.link(aside, path)
+            return False
+    finally:
+        aside.unlink(missing_ok=True)
+    return True
+
+
+@contextlib.contextmanager
+def sweep_lock(out: Path) -> Iterator[None]:
+    """Hold ``OUT/.sweep.lock`` for the duration: one sweep at a time per directory.
+
+    Two sweeps into one directory would run the same runs at once, each deleting the
+    other's partial run directories and overwriting the other's ``sweep.json``, so the
+    second refuses (one ``--out`` error line) before it writes or deletes anything. The
+    lock is a file created with ``O_CREAT | O_EXCL``, so of two sweeps starting at once
+    exactly one gets it; it holds the holder's pid, host and start time, and is removed
+    when the sweep ends, however it ends short of a kill. A sweep killed outright (SIGKILL,
+    a second Ctrl-C, a crash of the machine) leaves it behind: a lock of this host whose
+    process no longer exists, or one that cannot be read, is taken over with one warning
+    line. A lock of another host (OUT on shared storage, as the Dask backend needs) cannot
+    be checked from here: it is honoured, and the error says how to remove it if that
+    host's sweep is gone.
+    """
+    created = not out.exists()
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / LOCK
+    mine = json.dumps(
+        {
+            "pid": os.getpid(),
+            "host": socket.gethostname(),
+            "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        }
+    ).encode()
+    for _ in range(10):
+        try:
+            fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+        except FileExistsError:
+            pass
+        else:
+            with os.fdopen(fd, "wb") as fh:
+                fh.write(mine)
+            break
+        seen = _holder(path)
+        if seen is None:
+            continue  # removed meanwhile
+        raw, holder = seen
+        if holder is not None and not _gone(path, holder):
+            if holder["host"] == socket.gethostname():
+                how = f"wait for it to end or stop it (if that pid is no sweep, delete {path})"
+            else:
+                how = f"if that sweep is no longer running, delete {path} and run again"
+            raise ConfigError(
+                "--out", f"{out} is in use by another sweep ({_describe(holder)}); {how}"
+            )
+        if _take_over(path, raw):
+            what = (
+                f"of a sweep that is no longer running ({_describe(holder)})"
+                if holder is not None
+                else "that cannot be read"
+            )
+            print(f"warning: {path}: taking over a lock {what}", file=sys.stderr, flush=True)
+    else:
+        raise ConfigError("--out", f"could not take the lock {path}; run again")
+    key = str(path.absolute())
+    _HELD.add(key)
+    try:
+        yield
+    finally:
+        _HELD.discard(key)
+        with contextlib.suppress(OSError):
+            if path.read_bytes() == mine:  # still ours
+                path.unlink()
+        if created:  # nothing else was written (e.g. the scheduler was unreachable)
+            with contextlib.suppress(OSError):
+                out.rmdir()
+
+
 def run_sweep(
     file: Path,
     out: Path,
@@ -561,8 +713,13 @@ def run_sweep(
     backend: str = "local",
     scheduler: str | None = None,
     progress: bool | None = None,
+    limits: tuple[int, int] | None = None,
 ) -> SweepResult:
-    """Run every combination of ``file``'s sweep section into ``out`` (resumable)."""
+    """Run every combination of ``file``'s sweep section into ``out`` (resumable).
+
+    ``limits``: (memory, disk) in bytes; the sweep is refused before it starts when a run
+    would need more memory than its share (``workers`` run at once) or all the runs'
+    outputs more disk (see :mod:`cosim.resources`)."""
     overrides = list(overrides)
     data = with_overrides(read_yaml(file), overrides)
     if data.get("sweep") is None:
@@ -577,6 +734,26 @@ def run_sweep(
     specs = plan(data, cfg)
     if out.exists() and not out.is_dir():
         raise ConfigError("--out", f"{out} exists and is not a directory")
+    if limits is not None:
+        from cosim.resources import check_sweep_limits
+
+        scenarios = [(s.id, scenario_from_dict(s.data)) for s in specs]
+        check_sweep_limits(scenarios, max(1, workers), *limits)
+    with sweep_lock(out):  # before anything in OUT is written or deleted
+        return _run_locked(file, out, overrides, cfg, specs, workers, backend, scheduler, progress)
+
+
+def _run_locked(
+    file: Path,
+    out: Path,
+    overrides: list[str],
+    cfg: SweepConfig,
+    specs: list[RunSpec],
+    workers: int,
+    backend: str,
+    scheduler: str | None,
+    progress: bool | None,
+) -> SweepResult:
     todo, done = _scan(specs, out)
     todo = seed_major(todo, cfg.seeds)
     client = _dask_client(scheduler) if backend == "dask" and todo and scheduler else None
@@ -636,5 +813,6 @@ __all__ = [
     "SweepResult",
     "plan",
     "run_sweep",
+    "sweep_lock",
     "varied_keys",
 ]
