@@ -169,12 +169,40 @@ def _why(exc: DamagedCheckpoint) -> str:
 
 
 def remove(path: Path, parts_glob: str | None = None) -> None:
-    """Delete both generations of a checkpoint, the log parts matching ``parts_glob`` and
-    temporary files a kill left behind (a finished run's outputs replace them)."""
+    """Delete both generations of a checkpoint, then the log parts matching ``parts_glob``
+    and temporary files a kill left behind (a finished run's outputs replace them). The
+    generations go first: a kill part way leaves parts no checkpoint lists, never a
+    checkpoint whose parts are gone."""
+    for p in (path, previous(path), set_aside(path)):
+        p.unlink(missing_ok=True)
     if parts_glob:
         for part in path.parent.glob(parts_glob):
             part.unlink(missing_ok=True)
-    for p in (path, previous(path), set_aside(path)):
-        p.unlink(missing_ok=True)
     for tmp in path.parent.glob(f".{path.name}.*"):
         tmp.unlink(missing_ok=True)
+
+
+RUN_FILES = (
+    "config.yaml",
+    "deliveries.parquet",
+    "aoi.parquet",
+    "epochs.parquet",
+    "learners.pt",
+    "summary.json",
+)
+"""What a finished run directory holds."""
+CHECKPOINTS = ("checkpoint.pt", "checkpoint.npz")
+
+
+def tidy_finished(out: Path) -> None:
+    """Remove what a finished run (``summary.json`` present) no longer needs: checkpoints a
+    kill left while they were being removed, and temporary files of interrupted writes."""
+    if not (out / "summary.json").is_file():
+        return
+    for name in CHECKPOINTS:
+        remove(out / name, f"{Path(name).stem}.log-*.npz")
+        for tmp in out.glob(f".{Path(name).stem}.log-*.npz.*"):
+            tmp.unlink(missing_ok=True)
+    for name in RUN_FILES:
+        for tmp in out.glob(f".{name}.*"):
+            tmp.unlink(missing_ok=True)

@@ -160,6 +160,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             backend=args.backend,
             scheduler=args.scheduler,
             progress=None if not args.quiet else False,
+            limits=_limits(args, Path(args.out)),
         )
     for run_id, message, _user in result.failed:
         print(f"error: run {run_id}: {message}", file=sys.stderr)
@@ -268,6 +269,7 @@ def parser() -> argparse.ArgumentParser:
     sp.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a dotted key")
     sp.add_argument("--workers", type=int, default=1, help="parallel runs (0: in this process)")
     sp.add_argument("--backend", choices=("local", "dask"), default="local")
+    limit_args(sp)
     sp.add_argument(
         "--scheduler",
         help="Dask scheduler address, e.g. tcp://host:8786 (workers must see --out)",

@@ -40,7 +40,6 @@ from cosim.netrun import (
     deliveries_frame,
     load_log_parts,
     network_summary,
-    remove_checkpoint,
     save_log_part,
     seeds,
 )
@@ -399,11 +398,12 @@ def run_learning(
     """Train a learner scenario and write its results (see the README's Outputs)."""
     ckpt = out / CHECKPOINT
     if resume:
+        if (out / "summary.json").is_file():
+            checkpoints.tidy_finished(out)
+            raise ConfigError(
+                "--resume", f"{out} holds a finished run; run without --resume to redo it"
+            )
         if not checkpoints.exists(ckpt):
-            if (out / "summary.json").is_file():
-                raise ConfigError(
-                    "--resume", f"{out} holds a finished run; run without --resume to redo it"
-                )
             raise ConfigError("--resume", f"no checkpoint in {out} (set train.checkpoint_every)")
         ls = load_checkpoint(sc, ckpt)
     else:
@@ -444,7 +444,7 @@ def run_learning(
         save_learners(ls, out / LEARNERS)
     summary = network_summary(sc, res)
     write_json(out / "summary.json", summary)
-    remove_checkpoint(ckpt)  # the outputs and learners.pt replace it
+    checkpoints.tidy_finished(out)  # the outputs and learners.pt replace the checkpoint
     if diverged is not None:
         raise RunDiverged(diverged, out, len(epochs))
     return summary

@@ -196,11 +196,12 @@ def save_traffic_checkpoint(
 def load_traffic_checkpoint(sc: Scenario, path: Path) -> tuple[Network, int, float, LogParts]:
     """Rebuild the network saved in ``path`` (or in its previous generation when the newest
     is damaged): (network, steps done, wall seconds so far, the log parts to continue)."""
+    if (path.parent / "summary.json").is_file():
+        checkpoints.tidy_finished(path.parent)
+        raise ConfigError(
+            "--resume", f"{path.parent} holds a finished run; run without --resume to redo it"
+        )
     if not checkpoints.exists(path):
-        if (path.parent / "summary.json").is_file():
-            raise ConfigError(
-                "--resume", f"{path.parent} holds a finished run; run without --resume to redo it"
-            )
         raise ConfigError(
             "--resume", f"no checkpoint in {path.parent} (set traffic.checkpoint_every)"
         )
@@ -231,12 +232,6 @@ def _load_traffic_generation(sc: Scenario, path: Path) -> tuple[Network, int, fl
         )
     load_network_state(net, state, arrays)
     return net, steps, float(meta["wall_s"]), parts
-
-
-def remove_checkpoint(path: Path) -> None:
-    """Delete a checkpoint (both generations) and its log parts (a finished run's outputs
-    replace them)."""
-    checkpoints.remove(path, f"{path.stem}.log-*.npz")
 
 
 def _notice(line: str) -> None:
@@ -357,5 +352,5 @@ def write_network_outputs(sc: Scenario, res: RunResult, out: Path) -> dict[str, 
     write_parquet(out / "aoi.parquet", aoi_frame(res.network.aoi))
     summary = network_summary(sc, res)
     write_json(out / "summary.json", summary)
-    remove_checkpoint(out / NET_CHECKPOINT)
+    checkpoints.tidy_finished(out)  # the checkpoint would only duplicate the logs
     return summary

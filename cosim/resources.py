@@ -278,6 +278,29 @@ def check_limits(sc: Scenario, max_memory: int, max_disk: int, runs: int = 1) ->
         )
 
 
+def check_sweep_limits(
+    runs: list[tuple[str, Scenario]], workers: int, max_memory: int, max_disk: int
+) -> None:
+    """Refuse a sweep whose biggest run does not fit its share of the memory (``workers``
+    runs at once), or whose runs' outputs together exceed the disk limit."""
+    if not runs:
+        return
+    at_once = min(workers, len(runs))
+    run_id, sc = max(runs, key=lambda r: total(memory_needs(r[1])))
+    try:
+        check_limits(sc, max_memory, max_disk=1 << 62, runs=at_once)
+    except ConfigError as exc:
+        raise ConfigError(exc.path, f"{exc.problem} (sweep run {run_id})") from None
+    disk = sum(total(disk_needs(sc)) for _, sc in runs)
+    if disk > max_disk:
+        raise ConfigError(
+            "steps",
+            f"the sweep's {len(runs)} runs would write about {format_bytes(disk)}, above "
+            f"--max-disk {format_bytes(max_disk)}; lower steps, set "
+            "network.record_deliveries: false, or raise --max-disk",
+        )
+
+
 def summary_lines(sc: Scenario, max_memory: int, max_disk: int) -> list[str]:
     """The estimates as YAML comment lines (what ``cosim validate`` appends)."""
     mem, disk = memory_needs(sc), disk_needs(sc)

@@ -129,3 +129,24 @@ def test_memory_estimate_grows_with_what_sizes_it() -> None:
     with pytest.raises(ConfigError, match=r"^network\.topology\.n_agents: "):
         sc = scenario_from_dict({"network": {"topology": {"n_agents": 10**6}}, "traffic": {}})
         resources.check_limits(sc, 1 << 30, 1 << 40)
+
+
+def test_sweeps_are_refused_before_they_start(tmp_path: Path) -> None:
+    data = yaml.safe_load((ROOT / "scenarios/tiny/whatif_grid_flooding.yaml").read_text())
+    data["sweep"] = {"seeds": [0, 1, 2, 3]}
+    f = tmp_path / "s.yaml"
+    f.write_text(yaml.safe_dump(data))
+    out = tmp_path / "sweep"
+    sc = scenario_from_dict({k: v for k, v in data.items() if k != "sweep"})
+    one = resources.total(resources.disk_needs(sc))
+    # each run fits the disk, the four together do not
+    rc, _, err = _cli("sweep", str(f), "--out", str(out), f"--max-disk={int(3.5 * one)}")
+    assert rc == 2 and err.startswith("error: steps: the sweep's 4 runs would write about ")
+    # memory is shared by the runs that go at once
+    need = resources.BASE_BYTES + resources.total(resources.memory_needs(sc))
+    args = ["sweep", str(f), "--out", str(out), f"--max-memory={int(1.5 * need)}", "--quiet"]
+    rc, _, err = _cli(*args, "--workers", "2")
+    assert rc == 2 and "per run, 2 at once" in err and "(sweep run " in err, err
+    assert not out.exists()
+    rc, _, err = _cli(*args, "--workers", "0")
+    assert rc == 0, err
