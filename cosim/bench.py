@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import os
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -161,14 +162,20 @@ def _rss_bytes() -> int:
 
 def memory_profile(data: dict[str, Any], stretches: int = 20) -> dict[str, Any]:
     """Run a network-only scenario in ``stretches`` as ``cosim run`` does (compacting the
-    logs between them) and record the RSS after each: the logs kept in memory are what
-    grows. Meant to run in a fresh process (see :func:`bench_memory`)."""
+    logs between them, spooling them to disk past ``channels.logs.SPOOL_ROWS`` rows) and
+    record the RSS after each. Meant to run in a fresh process (see :func:`bench_memory`)."""
+    import tempfile
+
+    from cosim.logfiles import spool_logs
+
     sc = scenario_from_dict(data)
     net = build_traffic_network(sc)
     if getattr(net, "engine", "simpy") == "compiled":
         from channels.compiled import warm_up
 
         warm_up()
+    spool = tempfile.TemporaryDirectory(prefix="cosim-bench-")
+    spool_logs(net, Path(spool.name))  # as cosim run does into its run directory
     k = sc.network.slots_per_step
     marks = [max(1, sc.steps * (i + 1) // stretches) for i in range(stretches)]
     rss, rows = [], []
@@ -177,12 +184,11 @@ def memory_profile(data: dict[str, Any], stretches: int = 20) -> dict[str, Any]:
         net.compact_logs()
         rss.append(_rss_bytes())
         rows.append((len(net.deliveries), len(net.aoi)))
+    spooled = net.deliveries.spooled or net.aoi.spooled
+    spool.cleanup()
     warm = stretches // 10  # after the first tenth: kernels, buffers, the first blocks
-    grown = rss[-1] - rss[warm]
+    grown = max(rss[warm:]) - rss[warm]
     logged = sum(rows[-1]) - sum(rows[warm])
-    # what the logs' new rows take as compact int64 records (88 and 40 bytes)
-    logs = (rows[-1][0] - rows[warm][0]) * 88 + (rows[-1][1] - rows[warm][1]) * 40
-    beyond = grown - logs
     return {
         "case": sc.name,
         "engine": getattr(net, "engine", "simpy"),
@@ -192,12 +198,11 @@ def memory_profile(data: dict[str, Any], stretches: int = 20) -> dict[str, Any]:
         "aoi_rows": rows[-1][1],
         "rss_mib_after_warmup": round(rss[warm] / 2**20, 1),
         "rss_mib_end": round(rss[-1] / 2**20, 1),
+        "rss_mib_peak_after_warmup": round(max(rss[warm:]) / 2**20, 1),
         "rss_growth_mib": round(grown / 2**20, 1),
         "growth_bytes_per_logged_row": round(grown / logged, 1) if logged else None,
-        "compact_log_growth_mib": round(logs / 2**20, 1),
-        "growth_beyond_logs_mib": round(beyond / 2**20, 1),
+        "spooled": spooled,
         "flat": grown <= 0.05 * rss[warm],
-        "flat_beyond_logs": beyond <= 0.05 * rss[warm],
     }
 
 

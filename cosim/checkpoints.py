@@ -206,3 +206,5 @@ def tidy_finished(out: Path) -> None:
     for name in RUN_FILES:
         for tmp in out.glob(f".{name}.*"):
             tmp.unlink(missing_ok=True)
+    for spool in out.glob(".spool-*.npy"):  # logs spooled during the run, now written
+        spool.unlink(missing_ok=True)

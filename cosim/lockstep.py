@@ -30,14 +30,13 @@ import simpy
 from channels import ACT, PHASES, TRAIN, ItemSizes, Network
 from channels.intervals import Run
 from cosim import checkpoints, stopping
-from cosim.analytics import aoi_frame
 from cosim.checkpoints import damaged, read_sealed
 from cosim.configload import ConfigError, section_errors
 from cosim.divergence import Diverged, RunDiverged, check_actions, check_metrics
+from cosim.logfiles import spool_logs, write_logs
 from cosim.netrun import (
     LogParts,
     RunResult,
-    deliveries_frame,
     load_log_parts,
     network_summary,
     save_log_part,
@@ -408,6 +407,7 @@ def run_learning(
         ls = load_checkpoint(sc, ckpt)
     else:
         ls = Lockstep(sc)
+    spool_logs(ls.net, out)
     if sc.train.checkpoint_every:
         ls.checkpoint_path = ckpt
     ls.stop_path = ckpt
@@ -437,12 +437,11 @@ def run_learning(
         res.extra["diverged"] = diverged.as_dict()
     out.mkdir(parents=True, exist_ok=True)
     write_text(out / "config.yaml", dump_scenario(sc))
-    write_parquet(out / "deliveries.parquet", deliveries_frame(res.network.deliveries))
-    write_parquet(out / "aoi.parquet", aoi_frame(res.network.aoi))
+    aoi = write_logs(res.network, out, res.steps)
     write_parquet(out / "epochs.parquet", epochs)
     if diverged is None:
         save_learners(ls, out / LEARNERS)
-    summary = network_summary(sc, res)
+    summary = network_summary(sc, res, aoi)
     write_json(out / "summary.json", summary)
     checkpoints.tidy_finished(out)  # the outputs and learners.pt replace the checkpoint
     if diverged is not None:

@@ -21,7 +21,8 @@ from cosim import checkpoints, stopping
 from cosim.analytics import aoi_frame, aoi_summary
 from cosim.checkpoints import damaged, read_sealed, seal
 from cosim.configload import ConfigError
-from cosim.outputs import atomic_write_bytes, write_json, write_parquet, write_text
+from cosim.logfiles import spool_logs, write_logs
+from cosim.outputs import atomic_write_bytes, write_json, write_text
 from cosim.progress import Progress
 from cosim.scenario import Scenario, TrafficConfig, dump_scenario
 from cosim.stopping import Stopped
@@ -261,6 +262,8 @@ def run_traffic(
         net, done, wall_before, parts = load_traffic_checkpoint(sc, checkpoint)
     else:
         net, done, wall_before, parts = build_traffic_network(sc), 0, 0.0, LogParts([])
+    if checkpoint is not None:  # a run directory: long logs spool there, not in memory
+        spool_logs(net, checkpoint.parent)
     k = sc.network.slots_per_step
     if net.engine == "compiled":  # load the kernels before the clock starts
         from channels.compiled import warm_up
@@ -308,9 +311,14 @@ def deliveries_frame(log: DeliveryLog) -> pd.DataFrame:
     )
 
 
-def network_summary(sc: Scenario, res: RunResult) -> dict[str, Any]:
+def network_summary(
+    sc: Scenario, res: RunResult, aoi: pd.DataFrame | None = None
+) -> dict[str, Any]:
+    """What ``summary.json`` holds; ``aoi``: the AoI summary if already computed (by
+    :func:`cosim.logfiles.write_logs`)."""
     net = res.network
-    aoi = aoi_summary(aoi_frame(net.aoi), res.steps)
+    if aoi is None:
+        aoi = aoi_summary(aoi_frame(net.aoi), res.steps)
     agent_slots = sc.slots * sc.n_agents
     return {
         "name": sc.name,
@@ -348,9 +356,8 @@ def write_network_outputs(sc: Scenario, res: RunResult, out: Path) -> dict[str, 
     """
     out.mkdir(parents=True, exist_ok=True)
     write_text(out / "config.yaml", dump_scenario(sc))
-    write_parquet(out / "deliveries.parquet", deliveries_frame(res.network.deliveries))
-    write_parquet(out / "aoi.parquet", aoi_frame(res.network.aoi))
-    summary = network_summary(sc, res)
+    aoi = write_logs(res.network, out, res.steps)
+    summary = network_summary(sc, res, aoi)
     write_json(out / "summary.json", summary)
     checkpoints.tidy_finished(out)  # the checkpoint would only duplicate the logs
     return summary
