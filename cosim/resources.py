@@ -179,13 +179,18 @@ def _mlp_params(inputs: int, hidden: tuple[int, ...], outputs: int) -> int:
 
 def memory_needs(sc: Scenario) -> list[Need]:
     """The big items a run holds in memory at its peak, largest first."""
+    from channels.logs import SPOOL_ROWS
+
     deliveries, aoi = _log_rows(sc)
+    # past SPOOL_ROWS rows a log spools to the run directory; writing the outputs reads it
+    # back a spool file's worth at a time (about twice that as frames)
+    held = min(deliveries, SPOOL_ROWS) * DELIVERY_ROW_BYTES + min(aoi, SPOOL_ROWS) * AOI_ROW_BYTES
     needs = [
         _engine_need(sc),
         Need(
             "network.topology.n_agents" if sc.network.topology.n_agents > MANY else "steps",
-            "the logs kept until the run writes them",
-            int(deliveries * DELIVERY_ROW_BYTES + aoi * AOI_ROW_BYTES),
+            "the logs in memory (the rest spools to disk)",
+            int(2 * held),
         ),
     ]
     if sc.learner is not None and sc.task is not None:
@@ -195,11 +200,16 @@ def memory_needs(sc: Scenario) -> list[Need]:
 
 def disk_needs(sc: Scenario) -> list[Need]:
     """What a run's outputs will take on disk (the log files dominate)."""
+    from channels.logs import SPOOL_ROWS
+
     deliveries, aoi = _log_rows(sc)
     key = "network.record_deliveries" if sc.network.record_deliveries else "steps"
+    spool = max(0.0, deliveries - SPOOL_ROWS) * DELIVERY_ROW_BYTES
+    spool += max(0.0, aoi - SPOOL_ROWS) * AOI_ROW_BYTES
     return [
         Need(key, "deliveries.parquet", int(deliveries * DISK_BYTES_PER_ROW)),
         Need("steps", "aoi.parquet", int(aoi * DISK_BYTES_PER_ROW)),
+        Need(key, "the logs' spool files (until the outputs are written)", int(spool)),
     ]
 
 

@@ -44,8 +44,6 @@ def _cli(*args: str) -> tuple[int, str, str]:
             ],
             "network.topology.n_agents",
         ),
-        # a long dense flooding run: the logs kept in memory
-        ([str(ROOT / "scenarios/whatif_grid_flooding.yaml"), "--set", "steps=100000000"], "steps"),
     ],
 )
 def test_runs_too_big_are_refused_at_once(tmp_path: Path, args: list[str], key: str) -> None:
@@ -55,6 +53,15 @@ def test_runs_too_big_are_refused_at_once(tmp_path: Path, args: list[str], key: 
     assert err.startswith(f"error: {key}: the run would need about ") and "--max-memory" in err
     assert time.monotonic() - t0 < 30  # no graph of D^2 edges, no allocation
     assert not (tmp_path / "out").exists()
+
+
+def test_a_long_dense_run_is_refused_for_its_disk(tmp_path: Path) -> None:
+    """Its logs spool to disk, so it is the disk that runs out (outputs and spool files)."""
+    f = str(ROOT / "scenarios/whatif_grid_flooding.yaml")
+    out = str(tmp_path / "o")
+    rc, _, err = _cli("run", f, "--set", "steps=100000000", "--out", out, "--quiet")
+    assert rc == 2 and err.startswith("error: network.record_deliveries: the outputs would ")
+    assert "spool" in err or "deliveries.parquet" in err
 
 
 def test_disk_limit_names_record_deliveries(tmp_path: Path) -> None:
