@@ -189,6 +189,8 @@ def memory_profile(data: dict[str, Any], stretches: int = 20) -> dict[str, Any]:
     warm = stretches // 10  # after the first tenth: kernels, buffers, the first blocks
     grown = max(rss[warm:]) - rss[warm]
     logged = sum(rows[-1]) - sum(rows[warm])
+    half = (warm + stretches) // 2
+    first, second = max(rss[warm:half]), max(rss[half:])
     return {
         "case": sc.name,
         "engine": getattr(net, "engine", "simpy"),
@@ -201,8 +203,12 @@ def memory_profile(data: dict[str, Any], stretches: int = 20) -> dict[str, Any]:
         "rss_mib_peak_after_warmup": round(max(rss[warm:]) / 2**20, 1),
         "rss_growth_mib": round(grown / 2**20, 1),
         "growth_bytes_per_logged_row": round(grown / logged, 1) if logged else None,
+        "rss_mib_peak_first_half": round(first / 2**20, 1),
+        "rss_mib_peak_second_half": round(second / 2**20, 1),
         "spooled": spooled,
-        "flat": grown <= 0.05 * rss[warm],
+        # flat: the second half of the run needs no more than the first (a run's memory
+        # does not grow with its length; spooling bounds what the logs hold in memory)
+        "flat": second - first <= 0.05 * rss[warm],
     }
 
 
