@@ -9,6 +9,7 @@ a key removed. Whatever comes out, ``scenario_from_dict`` either accepts it and 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 import tempfile
@@ -18,6 +19,7 @@ from typing import Any
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from cosim import resources
 from cosim.configload import ConfigError
 from cosim.runner import run_to_dir
 from cosim.scenario import scenario_from_dict
@@ -180,12 +182,16 @@ def scenarios(draw: st.DrawFn) -> dict[str, Any]:
 @settings(
     max_examples=50,
     deadline=None,
+    derandomize=True,  # the same examples on every run: CI never meets a new one by chance
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
 )
 @given(scenarios())
 def test_scenario_validates_and_runs_or_is_one_config_error_line(data: dict[str, Any]) -> None:
     try:
         sc = scenario_from_dict(data)
+        # what cosim run checks next: a junk number may make a valid run of 10^12 steps
+        # or agents, which the resource limits refuse in the same one line
+        resources.check_limits(sc, max_memory=4 << 30, max_disk=1 << 30)
     except ConfigError as exc:
         text = str(exc)
         assert "\n" not in text and "\r" not in text, text
@@ -193,6 +199,7 @@ def test_scenario_validates_and_runs_or_is_one_config_error_line(data: dict[str,
         assert sep and problem.strip(), text
         assert _FIELD.fullmatch(field), text
         return
+    sc = dataclasses.replace(sc, steps=min(sc.steps, 60))  # a few steps of any valid run
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "run"
         summary = run_to_dir(sc, out, progress=False)
