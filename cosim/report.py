@@ -30,7 +30,7 @@ from cosim.analytics import expand
 from cosim.configload import ConfigError
 from cosim.outputs import write_text
 from cosim.results import Sweep, age_counts, age_stats, ccdf_from_counts, load
-from cosim.variance import variance_table
+from cosim.variance import speed_table, variance_table
 
 AGENT = 0
 """The paper's agent 1 (agents are 0-indexed in the data)."""
@@ -507,6 +507,11 @@ def write_report(
         write_text(out / "variance.csv", var.to_csv(index=False))
         lines += ["## Training variance", "", *variance_markdown(var), ""]
         lines += [_variance_note(d), ""]
+        levels = _speed_levels(d)
+        if levels:
+            speed = speed_table(d.epochs, SPEED_WINDOW, levels, learning)
+            write_text(out / "learning_speed.csv", speed.to_csv(index=False))
+            lines += ["## Learning speed", "", *_speed_markdown(speed), "", _SPEED_NOTE, ""]
     lines += ["## Figures", ""]
     for name, title, draw in FIGURES:
         try:
@@ -527,6 +532,33 @@ _BASELINE_NOTE = (
     "(0.001, 0); best constant: the best of a grid of constant actions; nearest landmark: "
     "every agent heads for its closest landmark (spread tasks). See cosim/evaluation.py."
 )
+
+
+SPEED_WINDOW = 100
+"""Epochs of the trailing mean the learning-speed table reads (the paper's figures smooth
+over about as many)."""
+_SPEED_NOTE = (
+    f"The first epoch at which the seed mean of the {SPEED_WINDOW}-epoch trailing mean "
+    "train reward reaches each level (empty: never within the run): the baselines' noise-free "
+    "rewards, and each level's value in brackets. See cosim/variance.py (epochs_to_reach)."
+)
+
+
+def _speed_levels(d: Data) -> dict[str, float]:
+    """The baselines' rewards (one task group: the levels the learners are read against)."""
+    b = d.baselines
+    if b.empty or b["group"].nunique() != 1:
+        return {}
+    return {str(r.baseline): float(r.reward) for r in b.itertuples()}
+
+
+def _speed_markdown(t: pd.DataFrame) -> list[str]:
+    cols = list(t.columns)
+    out = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    for r in t.itertuples(index=False):
+        cells = [str(r[0])] + ["" if pd.isna(v) else f"{int(v)}" for v in r[1:]]
+        out.append("| " + " | ".join(cells) + " |")
+    return out
 
 
 def _variance_note(d: Data) -> str:

@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-__all__ = ["variance_metrics", "variance_table"]
+__all__ = ["epochs_to_reach", "speed_table", "variance_metrics", "variance_table"]
 
 
 def _wide(epochs: pd.DataFrame, col: str) -> pd.DataFrame:
@@ -59,4 +59,30 @@ def variance_table(
     for label in labels:
         g = epochs[epochs["label"] == label]
         rows.append({"label": label, **variance_metrics(g, window, start)})
+    return pd.DataFrame(rows)
+
+
+def epochs_to_reach(epochs: pd.DataFrame, window: int, level: float, col: str = "reward") -> float:
+    """The first epoch at which the seed mean of the ``window``-epoch trailing mean reward
+    (the reports' smoothed curve) reaches ``level``; NaN if it never does. How fast a
+    config learns, read on the curve the figures draw (the paper's "faster")."""
+    wide = _wide(epochs, col)
+    if wide.empty:
+        return float("nan")
+    curve = wide.rolling(window, min_periods=1).mean().mean(axis=1)
+    hit = curve.index[curve.to_numpy() >= level]
+    return float(hit[0]) if len(hit) else float("nan")
+
+
+def speed_table(
+    epochs: pd.DataFrame, window: int, levels: dict[str, float], labels: list[str]
+) -> pd.DataFrame:
+    """One row per label: the epoch its smoothed seed-mean curve first reaches each level."""
+    rows = []
+    for label in labels:
+        g = epochs[epochs["label"] == label]
+        row: dict[str, object] = {"label": label}
+        for name, level in levels.items():
+            row[f"{name} ({level:.3f})"] = epochs_to_reach(g, window, level)
+        rows.append(row)
     return pd.DataFrame(rows)

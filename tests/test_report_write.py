@@ -204,6 +204,12 @@ def test_baselines_variance_and_posthoc_evaluation(
     v = pd.read_csv(rep / "variance.csv")
     assert list(v["label"]) == ["random"] and np.isfinite(v["within_seed_std"]).all()
     assert "## Training variance" in md
+    # learning speed: one column per baseline level, the epoch or nothing
+    speed = pd.read_csv(rep / "learning_speed.csv").set_index("label")
+    assert len(speed.columns) == 4 and "## Learning speed" in md
+    assert speed.columns[0] == f"random ({b.loc['random', 'reward']:.3f})"
+    still = f"stand still ({b.loc['stand still', 'reward']:.3f})"
+    assert np.isnan(speed.loc["random", still])  # random actions never stand still's level
     # post-hoc: each run's learners on the baselines' first 6 episodes
     runs = pd.read_csv(rep / "runs.csv").set_index("run")
     learned = runs[runs["label"] == "random"]["posthoc_eval_reward"]

@@ -48,3 +48,17 @@ def test_one_seed_has_no_across_seed_measures_and_a_table_row_per_label() -> Non
 def test_bad_window() -> None:
     with pytest.raises(ValueError, match=r"^window: "):
         variance_metrics(_epochs(), window=0, start=0)
+
+
+def test_epochs_to_reach_hand_computed() -> None:
+    """Window 2: trailing means a = 1 1.5 2.5 3.5, b = 2 2 2 4; seed mean 1.5 1.75 2.25 3.75."""
+    from cosim.variance import epochs_to_reach, speed_table
+
+    ep = _epochs()
+    assert epochs_to_reach(ep, 2, 1.5) == 0
+    assert epochs_to_reach(ep, 2, 1.76) == 2
+    assert epochs_to_reach(ep, 2, 3.75) == 3
+    assert math.isnan(epochs_to_reach(ep, 2, 3.8))
+    t = speed_table(ep, 2, {"low": 1.6, "high": 9.0}, ["x"])
+    assert list(t.columns) == ["label", "low (1.600)", "high (9.000)"]
+    assert t.iloc[0, 1] == 1 and math.isnan(t.iloc[0, 2])
