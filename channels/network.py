@@ -119,6 +119,13 @@ def horizon_steps(cfg: NetworkConfig, end_slot: int = NEVER) -> int:
     return horizon
 
 
+def tuple_store_rows(cfg: NetworkConfig, end_slot: int = NEVER) -> int:
+    """Rows of a learning run's tuple store (a ring indexed by step): the horizon (what can
+    still arrive, bounded by the run's length: a longer ring changes nothing) and a margin
+    for the step in progress."""
+    return horizon_steps(cfg, end_slot) + 2
+
+
 class Network:
     """All nodes of one run, driven by a shared ``simpy.Environment``."""
 

@@ -191,7 +191,9 @@ RUN_FILES = (
     "summary.json",
 )
 """What a finished run directory holds."""
-CHECKPOINTS = ("checkpoint.pt", "checkpoint.npz")
+LEARNING_CHECKPOINT = "checkpoint.pt"
+NETWORK_CHECKPOINT = "checkpoint.npz"
+CHECKPOINTS = (LEARNING_CHECKPOINT, NETWORK_CHECKPOINT)
 
 
 def tidy_finished(out: Path) -> None:

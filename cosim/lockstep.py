@@ -280,14 +280,13 @@ class Lockstep:
 
 
 def store_rows(sc: Scenario) -> int:
-    """Rows of the tuple store: the network's horizon (what can still arrive, bounded by the
-    run's length: a longer ring changes nothing) and a margin for the step in progress."""
-    from channels.network import horizon_steps
+    """Rows of the tuple store (see ``channels.network.tuple_store_rows``)."""
+    from channels.network import tuple_store_rows
 
-    return horizon_steps(sc.network, sc.slots) + 2
+    return tuple_store_rows(sc.network, sc.slots)
 
 
-CHECKPOINT = "checkpoint.pt"
+CHECKPOINT = checkpoints.LEARNING_CHECKPOINT
 LEARNERS = "learners.pt"
 
 

@@ -27,10 +27,11 @@ import pandas as pd
 from channels import logs as rowlogs
 from channels.aoi import AoiLog
 from channels.network import DeliveryLog
+from channels.packets import KIND_NAMES
 from cosim.analytics import aoi_frame, aoi_summary
 from cosim.outputs import write_parquet
 
-__all__ = ["spool_logs", "write_logs"]
+__all__ = ["deliveries_frame", "spool_logs", "write_logs"]
 
 SPOOL_PREFIX = ".spool"
 """Spool files of a run directory: ``.spool-aoi-NNNNN.npy``, ``.spool-deliveries-NNNNN.npy``."""
@@ -47,8 +48,6 @@ def spool_logs(net: Any, out: Path) -> None:
 
 def write_logs(net: Any, out: Path, steps: int) -> pd.DataFrame:
     """Write both log files into ``out``; return the AoI summary (one row per series)."""
-    from cosim.netrun import deliveries_frame
-
     if not (net.deliveries.spooled or net.aoi.spooled):
         write_parquet(out / "deliveries.parquet", deliveries_frame(net.deliveries))
         aoi = aoi_frame(net.aoi)
@@ -67,6 +66,28 @@ def write_logs(net: Any, out: Path, steps: int) -> pd.DataFrame:
     return pd.concat(summaries, ignore_index=True)
 
 
+def deliveries_frame(log: DeliveryLog) -> pd.DataFrame:
+    """The delivery log as a DataFrame (``kind`` as a category)."""
+    c = log.columns()
+    return pd.DataFrame(
+        {
+            "slot": np.asarray(c["slot"], dtype=np.int64),
+            "receiver": np.asarray(c["receiver"], dtype=np.int32),
+            "origin": np.asarray(c["origin"], dtype=np.int32),
+            "sender": np.asarray(c["sender"], dtype=np.int32),
+            "kind": pd.Categorical.from_codes(
+                np.asarray(c["kind"], dtype=np.int8), list(KIND_NAMES)
+            ),
+            "seq": np.asarray(c["seq"], dtype=np.int64),
+            "fragment": np.asarray(c["fragment"], dtype=np.int32),
+            "count": np.asarray(c["count"], dtype=np.int32),
+            "hops": np.asarray(c["hops"], dtype=np.int32),
+            "bits": np.asarray(c["bits"], dtype=np.int64),
+            "new": np.asarray(c["new"], dtype=bool),
+        }
+    )
+
+
 def _as_log(cls: type, block: np.ndarray) -> Any:
     log = cls()
     log.load(block)
@@ -74,8 +95,6 @@ def _as_log(cls: type, block: np.ndarray) -> Any:
 
 
 def _delivery_frames(log: DeliveryLog) -> Any:
-    from cosim.netrun import deliveries_frame
-
     for block in log.chunks():
         yield deliveries_frame(_as_log(DeliveryLog, np.asarray(block)))
 

@@ -14,9 +14,8 @@ import numpy as np
 import pandas as pd
 import simpy
 
-from channels import ItemSizes, Network
+from channels import Network
 from channels.network import PHASES, DeliveryLog
-from channels.packets import KIND_NAMES
 from cosim import checkpoints, stopping
 from cosim.analytics import aoi_frame, aoi_summary
 from cosim.checkpoints import damaged, read_sealed, seal
@@ -24,7 +23,7 @@ from cosim.configload import ConfigError
 from cosim.logfiles import spool_logs, write_logs
 from cosim.outputs import atomic_write_bytes, write_json, write_text
 from cosim.progress import Progress
-from cosim.scenario import Scenario, TrafficConfig, dump_scenario
+from cosim.scenario import Scenario, TrafficConfig, dump_scenario, traffic_sizes
 from cosim.stopping import Stopped
 
 
@@ -33,13 +32,6 @@ def seeds(root: int) -> dict[str, np.random.SeedSequence]:
     ss = np.random.SeedSequence(root)
     net, task, learner, extra = ss.spawn(4)
     return {"network": net, "task": task, "learner": learner, "extra": extra}
-
-
-def traffic_sizes(sc: Scenario, traffic: TrafficConfig) -> list[ItemSizes]:
-    enc = sc.network.encoding
-    budget = sc.network.channel.budget_bits
-    values = 2 * traffic.state_dim + traffic.action_dim
-    return [ItemSizes(traffic.policy_params, values, enc, budget) for _ in range(sc.n_agents)]
 
 
 def build_traffic_network(sc: Scenario, start_slot: int = 0) -> Network:
@@ -98,7 +90,7 @@ class RunResult:
     extra: dict[str, Any]
 
 
-NET_CHECKPOINT = "checkpoint.npz"
+NET_CHECKPOINT = checkpoints.NETWORK_CHECKPOINT
 
 
 @dataclass
@@ -288,27 +280,6 @@ def run_traffic(
     wall = wall_before + time.perf_counter() - t0
     extra = {"resumed_from_step": done} if resume else {}
     return RunResult(net, sc.steps, wall, extra)
-
-
-def deliveries_frame(log: DeliveryLog) -> pd.DataFrame:
-    c = log.columns()
-    return pd.DataFrame(
-        {
-            "slot": np.asarray(c["slot"], dtype=np.int64),
-            "receiver": np.asarray(c["receiver"], dtype=np.int32),
-            "origin": np.asarray(c["origin"], dtype=np.int32),
-            "sender": np.asarray(c["sender"], dtype=np.int32),
-            "kind": pd.Categorical.from_codes(
-                np.asarray(c["kind"], dtype=np.int8), list(KIND_NAMES)
-            ),
-            "seq": np.asarray(c["seq"], dtype=np.int64),
-            "fragment": np.asarray(c["fragment"], dtype=np.int32),
-            "count": np.asarray(c["count"], dtype=np.int32),
-            "hops": np.asarray(c["hops"], dtype=np.int32),
-            "bits": np.asarray(c["bits"], dtype=np.int64),
-            "new": np.asarray(c["new"], dtype=bool),
-        }
-    )
 
 
 def network_summary(

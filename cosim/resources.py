@@ -123,7 +123,7 @@ def _engine_need(sc: Scenario) -> Need:
 
 def _learning_needs(sc: Scenario) -> list[Need]:
     """The tuple store, the replay memories and the learners' networks."""
-    from cosim.lockstep import store_rows
+    from channels.network import tuple_store_rows
     from cosim.tasks import build_task
 
     with section_errors("task"):
@@ -137,7 +137,7 @@ def _learning_needs(sc: Scenario) -> list[Need]:
         Need(
             "network.delay_slots",
             "the tuple store (the network's horizon of steps)",
-            4 * store_rows(sc) * (2 * obs + act + n),
+            4 * tuple_store_rows(sc.network, sc.slots) * (2 * obs + act + n),
         )
     ]
     cap = getattr(sc.learner, "replay_capacity", 0)

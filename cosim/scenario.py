@@ -146,7 +146,7 @@ def _build_learner(data: Any) -> Any:
 
 
 def _build_sweep(data: Any) -> Any:
-    from cosim.sweep import SweepConfig
+    from cosim.sweepconfig import SweepConfig
 
     return build(SweepConfig, data, "sweep")
 
@@ -267,7 +267,6 @@ def _check_engine(base: Scenario, traffic: TrafficConfig | None) -> None:
             "learning runs use the simpy engine",
         )
     from channels.compiled import unsupported
-    from cosim.netrun import traffic_sizes
 
     reason = unsupported(
         base.network, traffic_sizes(base, traffic), base.slots, base.aoi.replay_window
@@ -278,6 +277,8 @@ def _check_engine(base: Scenario, traffic: TrafficConfig | None) -> None:
 
 def _check_scripted(task: Any, learner: Any) -> None:
     """A scripted nearest-landmark policy must read the landmarks where the task puts them."""
+    if learner is None:  # a network-only scenario: no learner module to load
+        return
     from cosim.tasks.spread import SpreadConfig
     from learners.scripted import ScriptedConfig
 
@@ -381,3 +382,13 @@ def scenario_to_dict(sc: Scenario) -> dict[str, Any]:
 
 def dump_scenario(sc: Scenario) -> str:
     return yaml.safe_dump(scenario_to_dict(sc), sort_keys=False, default_flow_style=None)
+
+
+def traffic_sizes(sc: Scenario, traffic: TrafficConfig) -> list[Any]:
+    """The message sizes (``channels.ItemSizes``) of every agent of a network-only run."""
+    from channels.encoding import ItemSizes
+
+    enc = sc.network.encoding
+    budget = sc.network.channel.budget_bits
+    values = 2 * traffic.state_dim + traffic.action_dim
+    return [ItemSizes(traffic.policy_params, values, enc, budget) for _ in range(sc.n_agents)]

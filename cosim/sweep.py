@@ -59,80 +59,11 @@ from cosim.outputs import write_json, write_text
 from cosim.progress import Progress
 from cosim.runner import run_to_dir
 from cosim.scenario import Scenario, dump_scenario, read_yaml, scenario_from_dict, with_overrides
+from cosim.sweepconfig import ConfigEntry, SweepConfig, _sanitise
 
 INDEX = "sweep.json"
 LOCK = ".sweep.lock"
-_KEY = re.compile(r"[A-Za-z_]\w*(\.[A-Za-z_]\w*)*")
-_UNSAFE = re.compile(r"[^A-Za-z0-9._=,+^-]+")
 _MAX_NAME = 100
-
-
-def _check_key(key: str, where: str) -> None:
-    if not _KEY.fullmatch(key):
-        raise ValueError(f"{where}: not a dotted scenario key like network.channel.p")
-    if key == "seed":
-        raise ValueError(f"{where}: seeds are set by sweep.seeds")
-    if key.split(".")[0] == "sweep":
-        raise ValueError(f"{where}: a sweep cannot vary its own sweep section")
-
-
-@dataclass(frozen=True)
-class ConfigEntry:
-    """A named override set, e.g. the paper's "centralized" run beside a grid over p."""
-
-    label: str = field(metadata={"doc": "name of this config in run ids and reports"})
-    set: dict[str, Any] = field(
-        default_factory=dict,
-        metadata={"doc": "dotted scenario key -> value, applied before the grid"},
-    )
-    with_grid: bool = field(
-        default=True, metadata={"doc": "cross with sweep.grid (false: once per seed, beside it)"}
-    )
-
-    def __post_init__(self) -> None:
-        if not _sanitise(self.label):
-            raise ValueError(f"label: must contain a letter or digit, got {self.label!r}")
-        for key in self.set:
-            _check_key(key, f"set.{key}")
-
-
-@dataclass(frozen=True)
-class SweepConfig:
-    """What ``cosim sweep`` runs: configs x product(grid) x seeds."""
-
-    seeds: tuple[int, ...] = field(
-        default=(0,), metadata={"doc": "root seeds; every config runs each"}
-    )
-    grid: dict[str, list[Any]] = field(
-        default_factory=dict, metadata={"doc": "dotted scenario key -> values (cartesian product)"}
-    )
-    configs: tuple[ConfigEntry, ...] = field(
-        default=(), metadata={"doc": "named override sets (default: one unnamed config)"}
-    )
-
-    def __post_init__(self) -> None:
-        if not self.seeds:
-            raise ValueError("seeds: must list at least one seed")
-        for k, s in enumerate(self.seeds):
-            if s < 0:
-                raise ValueError(f"seeds[{k}]: must be >= 0, got {s}")
-        if len(set(self.seeds)) != len(self.seeds):
-            raise ValueError("seeds: each seed may appear once")
-        for key, values in self.grid.items():
-            _check_key(key, f"grid.{key}")
-            if not values:
-                raise ValueError(f"grid.{key}: must list at least one value")
-        labels: dict[str, int] = {}
-        for k, entry in enumerate(self.configs):
-            if entry.label in labels:
-                raise ValueError(
-                    f"configs[{k}].label: {entry.label!r} is also configs[{labels[entry.label]}]"
-                )
-            labels[entry.label] = k
-            if entry.with_grid:
-                for key in entry.set:
-                    if key in self.grid:
-                        raise ValueError(f"configs[{k}].set.{key}: is also a grid key")
 
 
 # ---------------------------------------------------------------------------- planning
@@ -151,10 +82,6 @@ class RunSpec:
     seed: int
     data: dict[str, Any]
     """Raw scenario data with the overrides and seed applied and the sweep section removed."""
-
-
-def _sanitise(text: str) -> str:
-    return _UNSAFE.sub("_", text).strip("._")
 
 
 def _fmt(value: Any) -> str:
@@ -326,17 +253,9 @@ def _one_thread() -> None:
 
 
 def _has_checkpoint(learning: bool, d: Path) -> bool:
-    """Whether a partial run left a checkpoint (then it continues from there): either
-    generation, since a kill while a checkpoint is rotated leaves only the previous one."""
-    from cosim import checkpoints
-
-    if learning:
-        from cosim.lockstep import CHECKPOINT
-
-        return checkpoints.exists(d / CHECKPOINT)
-    from cosim.netrun import NET_CHECKPOINT
-
-    return checkpoints.exists(d / NET_CHECKPOINT)
+    """Whether a partial run left a checkpoint (then it continues from there)."""
+    name = checkpoints.LEARNING_CHECKPOINT if learning else checkpoints.NETWORK_CHECKPOINT
+    return checkpoints.exists(d / name)
 
 
 def _run_or_continue(sc: Scenario, out: Path) -> dict[str, Any]:
@@ -813,6 +732,7 @@ __all__ = [
     "SweepResult",
     "plan",
     "run_sweep",
+    "seed_major",
     "sweep_lock",
     "varied_keys",
 ]

@@ -14,7 +14,8 @@ class NetRun:
 
     def __init__(self, data: dict[str, Any]) -> None:
         from cosim.analytics import aoi_frame, aoi_summary
-        from cosim.netrun import deliveries_frame, run_traffic
+        from cosim.logfiles import deliveries_frame
+        from cosim.netrun import run_traffic
         from cosim.scenario import scenario_from_dict
 
         self.scenario = scenario_from_dict(data)

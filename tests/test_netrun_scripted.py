@@ -18,7 +18,8 @@ import pytest
 import channels.network
 from channels.models import NEVER, AlohaChannel, ChannelModel
 from cosim.analytics import aoi_frame
-from cosim.netrun import build_traffic_network, deliveries_frame
+from cosim.logfiles import deliveries_frame
+from cosim.netrun import build_traffic_network
 from cosim.scenario import scenario_from_dict
 
 
