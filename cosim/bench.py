@@ -138,10 +138,10 @@ def bench_network(quick: bool = False) -> list[dict[str, Any]]:
     return lines
 
 
-def bench_train(steps: int = 200, agents: int = 2) -> dict[str, Any]:
+def bench_train(steps: int = 200, agents: int = 2, threads: int | None = None) -> dict[str, Any]:
     from learners.bench import train_bench
 
-    return train_bench(steps=steps, n_agents=agents)
+    return train_bench(steps=steps, n_agents=agents, threads=threads)
 
 
 # case: (scenario builder, steps) of the long-run memory benchmark

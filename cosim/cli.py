@@ -139,10 +139,24 @@ def cmd_bench(args: argparse.Namespace) -> int:
         return 0
     from cosim.bench import bench_train
 
-    if args.agents < 1:
-        raise ConfigError("--agents", f"must be >= 1, got {args.agents}")
-    print(json.dumps(bench_train(steps=args.steps, agents=args.agents)), flush=True)
+    agents = _counts(args.agents, "--agents")
+    threads = _counts(args.threads, "--threads") if args.threads else [None]
+    for n in agents:
+        for t in threads:
+            print(json.dumps(bench_train(steps=args.steps, agents=n, threads=t)), flush=True)
     return 0
+
+
+def _counts(text: str, flag: str) -> list[int]:
+    """``"2"`` or ``"2,8"``: positive integers (one benchmark line each)."""
+    try:
+        values = [int(v) for v in str(text).split(",")]
+    except ValueError:
+        raise ConfigError(flag, f"must be positive integers like 2 or 2,8, got {text!r}") from None
+    bad = [v for v in values if v < 1]
+    if bad:
+        raise ConfigError(flag, f"must be >= 1, got {bad[0]}")
+    return values
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
@@ -260,7 +274,12 @@ def parser() -> argparse.ArgumentParser:
     sp.add_argument("what", choices=("network", "train", "memory"))
     sp.add_argument("--quick", action="store_true", help="shorter network and memory cases")
     sp.add_argument("--steps", type=int, default=200, help="timed training steps")
-    sp.add_argument("--agents", type=int, default=2, help="agents of the training step (paper: 2)")
+    sp.add_argument(
+        "--agents", default="2", help="agents of the training step, e.g. 2 or 2,8 (paper: 2)"
+    )
+    sp.add_argument(
+        "--threads", help="torch threads of the training step, e.g. 1 or 1,2 (default: as set)"
+    )
     sp.set_defaults(func=cmd_bench)
 
     sp = sub.add_parser("sweep", help="run every combination of a scenario's sweep grid and seeds")

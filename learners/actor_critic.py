@@ -27,7 +27,7 @@ leading axis and block-diagonal index tables; nothing in the kernels is agent-sp
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any, ClassVar
 
 import numpy as np
@@ -384,6 +384,16 @@ class ActorCriticLearners(Learners):
     def ready(self) -> list[bool]:
         """Which agents train at the next :meth:`train_step` (replay >= learning_starts)."""
         return [n >= self.cfg.learning_starts for n in self.replay.size]
+
+    def matmul_ops(self) -> list[Callable[[], Any]]:
+        """The training step's matrix products alone, on the step's own buffers: the actor
+        towers, the fused online and target critic, the actor-loss critic pass, each forward
+        and backward (``learners.bench`` times them as the step's floor)."""
+        return [
+            *self._tower_pass.matmuls(),
+            *self._critic_pass.matmuls(),
+            *self._actor_pass.matmuls(),
+        ]
 
     def train_step(self) -> dict[str, float]:
         """One critic step, then one actor step (with the updated critic), then Polyak.

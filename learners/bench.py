@@ -27,7 +27,7 @@ from .config import OptimizerConfig
 from .schedules import actor_lr, critic_lr
 from .three_dpg import ThreeDpgConfig
 
-__all__ = ["PlainAgents", "train_bench"]
+__all__ = ["PlainAgents", "bf16_hardware", "cpu_model", "train_bench"]
 
 
 def _mlp(n_in: int, hidden: tuple[int, ...], n_out: int, out: nn.Module | None) -> nn.Sequential:
@@ -134,6 +134,35 @@ def _time_chunk(fn: Any, n: int) -> float:
     return (time.perf_counter() - t0) / n * 1e3
 
 
+def cpu_model() -> str:
+    """The CPU's model name (Linux ``/proc/cpuinfo``; the platform's processor elsewhere)."""
+    import platform
+
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.lower().startswith(("model name", "hardware", "cpu model")):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def bf16_hardware() -> bool:
+    """Whether the CPU multiplies bf16 in hardware (x86 AVX512-BF16 or AMX, Arm BF16)."""
+    try:
+        with open("/proc/cpuinfo") as fh:
+            flags = {
+                f
+                for line in fh
+                if line.lower().startswith(("flags", "features"))
+                for f in line.split(":", 1)[1].split()
+            }
+    except OSError:
+        return False
+    return bool(flags & {"avx512_bf16", "amx_bf16", "bf16"})
+
+
 def train_bench(
     steps: int = 200,
     warmup: int = 20,
@@ -145,12 +174,18 @@ def train_bench(
     replay_rows: int = 20000,
     seed: int = 0,
     baseline: bool = True,
+    threads: int | None = None,
 ) -> dict[str, Any]:
-    """Time ``train_step`` (all agents updating) against the plain loop, in the same run.
+    """Time ``train_step`` (all agents updating) against the plain loop and against the
+    step's own matrix products alone (``matmul_floor_ms_per_step``: the same shapes,
+    buffers, threads and dtype, see ``ActorCriticLearners.matmul_ops``), in the same run.
 
-    The two are timed in alternating chunks of ``chunk`` steps so that load from other
-    processes hits both alike; ``ms_per_step`` is the median chunk, ``*_min`` the best.
+    The three are timed in alternating chunks of ``chunk`` steps so that load from other
+    processes hits them alike; ``ms_per_step`` is the median chunk, ``*_min`` the best.
+    ``threads``: torch intra-op threads for the whole benchmark (None: as set).
     """
+    if threads is not None:
+        torch.set_num_threads(threads)
     from . import build_learners
 
     cfg = ThreeDpgConfig()
@@ -169,14 +204,23 @@ def train_bench(
     plain = PlainAgents(cfg, n_agents, obs_dim, act_dim, seed) if baseline else None
     if plain is not None:
         plain.fill(replay_rows)
+    ops = ours.matmul_ops()
+
+    def floor() -> None:
+        for op in ops:
+            op()
+
     for _ in range(warmup):
         ours.train_step()
+        floor()
         if plain is not None:
             plain.train_step()
     t_ours: list[float] = []
+    t_floor: list[float] = []
     t_plain: list[float] = []
     for _ in range(max(1, steps // chunk)):
         t_ours.append(_time_chunk(ours.train_step, chunk))
+        t_floor.append(_time_chunk(floor, chunk))
         if plain is not None:
             t_plain.append(_time_chunk(plain.train_step, chunk))
     out: dict[str, Any] = {
@@ -184,9 +228,16 @@ def train_bench(
         f"{'-'.join(map(str, cfg.critic.hidden))} actor="
         f"{'-'.join(map(str, cfg.actor.hidden))} batch={cfg.batch_size} "
         f"torch_threads={torch.get_num_threads()}",
+        "agents": n_agents,
+        "threads": torch.get_num_threads(),
         "ms_per_step": statistics.median(t_ours),
         "ms_per_step_min": min(t_ours),
+        "matmul_floor_ms_per_step": statistics.median(t_floor),
+        "ratio_to_floor": statistics.median(t_ours) / statistics.median(t_floor),
+        "matmuls_per_step": len(ops),
         "steps": len(t_ours) * chunk,
+        "cpu": cpu_model(),
+        "bf16_hardware": bf16_hardware(),
     }
     if plain is not None:
         out["baseline_ms_per_step"] = statistics.median(t_plain)

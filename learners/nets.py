@@ -16,6 +16,7 @@ autograd.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import torch
@@ -319,6 +320,28 @@ class MlpPass:
     @property
     def out(self) -> Tensor:
         return self.z[-1]
+
+    def matmuls(self) -> list[Callable[[], Tensor]]:
+        """The pass's matrix products alone, forward then backward, on its own buffers (same
+        shapes, strides and dtype; no activations, no copies): what a benchmark times as the
+        step's floor. Running them overwrites the pass's activation and gradient buffers."""
+        ops: list[Callable[[], Tensor]] = [lambda: torch.bmm(self.x, self.w[0], out=self.z[0])]
+        for k in range(1, self.n_layers):
+            ops.append(
+                lambda k=k: torch.baddbmm(self.b[k], self.h[k - 1], self.w[k], out=self.z[k])
+            )
+        if not self.n_back:
+            return ops
+        last = self.n_layers - 1
+        grad = [*self.d, self.z_n[last]]  # the gradient at each layer's output
+        for k in range(last, -1, -1):
+            if self.gw:
+                ops.append(lambda k=k: torch.bmm(self.inputs_t[k], grad[k], out=self.gw[k]))
+            if k > 0:
+                ops.append(lambda k=k: torch.bmm(grad[k], self.w_t[k], out=self.d[k - 1]))
+        if self.dx_view is not None:
+            ops.append(lambda: torch.bmm(grad[0], self.w_t[0], out=self.dx_view))
+        return ops
 
     def forward(self) -> Tensor:
         """Run on the current contents of ``x``; returns the output buffer."""
