@@ -268,8 +268,9 @@ class Lockstep:
         t0 = time.perf_counter()
         with Progress(self.sc.steps, self.sc.name, enabled=progress) as bar:
             bar.update(self.steps_done)
-            self.env.process(self._step_loop(bar))
-            self.env.run(until=PHASES * self.sc.slots)
+            if self.steps_done < self.sc.steps:  # else resumed from a checkpoint at the end
+                self.env.process(self._step_loop(bar))
+                self.env.run(until=PHASES * self.sc.slots)
         self.net.flush(self.sc.slots)
         self._apply_arrivals()
         wall = time.perf_counter() - t0
