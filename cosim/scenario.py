@@ -313,6 +313,14 @@ def _check_implemented(net: NetworkConfig, task: Any, learner: Any) -> None:
         model_for(net.channel)
     except ValueError as exc:
         raise ConfigError("network.channel.kind", str(exc).partition(": ")[2]) from None
+    from channels.config import AlternateScheduleConfig, ShareScheduleConfig
+
+    if not isinstance(net.schedule, AlternateScheduleConfig | ShareScheduleConfig):
+        raise ConfigError(
+            "network.schedule.kind",
+            f"{net.schedule.KIND!r} has no implementation in the nodes (they run the "
+            "alternate and share schedules; a plugin schedule must subclass one of them)",
+        )
     if task is not None:
         from cosim.tasks import TaskConfig
 

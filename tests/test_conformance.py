@@ -309,7 +309,7 @@ CONFIG_ONLY = """
 from dataclasses import dataclass
 from typing import ClassVar
 
-from channels.config import ChannelConfig
+from channels.config import ChannelConfig, ScheduleConfig
 from cosim.tasks.base import TaskConfig
 from learners.config import LearnerConfig
 
@@ -328,6 +328,11 @@ class LonelyTask(TaskConfig):
 @dataclass(frozen=True)
 class LonelyLearner(LearnerConfig):
     KIND: ClassVar[str] = "lonely_learner"
+
+
+@dataclass(frozen=True)
+class LonelySchedule(ScheduleConfig):  # neither alternate nor share: no node runs it
+    KIND: ClassVar[str] = "lonely_schedule"
 """
 
 
@@ -337,6 +342,10 @@ class LonelyLearner(LearnerConfig):
         ({"channel": "{kind: lonely}"}, "network.channel.kind: no channel model"),
         ({"task": "{kind: lonely_task}"}, "task.kind: LonelyTask does not define build()"),
         ({"learner": "{kind: lonely_learner}"}, "learner.kind: no learner is registered"),
+        (
+            {"schedule": "{kind: lonely_schedule}"},
+            "network.schedule.kind: 'lonely_schedule' has no implementation",
+        ),
     ],
 )
 def test_a_plugin_kind_without_implementation_fails_validation(
@@ -348,8 +357,8 @@ def test_a_plugin_kind_without_implementation_fails_validation(
     text = text.replace("{kind: drift, n_agents: 2, horizon: 10}", "{kind: spread}")
     for key, value in edit.items():
         lines = [ln for ln in text.splitlines() if not ln.strip().startswith(f"{key}:")]
-        if key == "channel":
-            lines.insert(lines.index("network:") + 1, f"  channel: {value}")
+        if key in ("channel", "schedule"):
+            lines.insert(lines.index("network:") + 1, f"  {key}: {value}")
         else:
             lines.append(f"{key}: {value}")
         text = "\n".join(lines) + "\n"
