@@ -320,3 +320,49 @@ def test_never_reset_noise_continues_across_a_checkpoint(tmp_path: Path) -> None
     a = pd.read_parquet(tmp_path / "full" / "epochs.parquet")["reward"]
     b = pd.read_parquet(tmp_path / "epoch" / "epochs.parquet")["reward"]
     assert a.iloc[0] == b.iloc[0] and not a.equals(b)
+
+
+def test_a_4_agent_line_with_flooding_trains_and_3_hop_copies_are_the_networks_aoi() -> None:
+    """Multi-hop learning at CI size: over a line 0-1-2-3 with flooding, the policy copy
+    agent 0 holds of agent 3 (three hops) is, at every training step, the version the
+    network's AoI log says reached it, and it is older than the copy of agent 1 (one hop)."""
+    data = {
+        "name": "line4",
+        "seed": 5,
+        "steps": 250,
+        "network": {
+            "topology": {"kind": "line", "n_agents": 4},
+            "channel": {"kind": "bernoulli", "p": 0.7, "bits_per_slot": 15000},
+            "routing": {"kind": "flooding", "relay_order": "round_robin"},
+        },
+        "task": {"kind": "spread", "n_agents": 4, "n_landmarks": 4, "horizon": 25},
+        "learner": {"kind": "3dpg", **SMALL_LEARNER},
+        "train": {"eval_every": 0},
+    }
+    ls = Lockstep(scenario_from_dict(data))
+    held: list[np.ndarray] = []
+    losses: list[float] = []
+    inner = ls.learners.train_step
+
+    def train_step() -> dict[str, float]:
+        held.append(ls.copies.copy())
+        out = inner()
+        losses.extend(v for k, v in out.items() if k.startswith("losses/critic"))
+        return out
+
+    ls.learners.train_step = train_step  # type: ignore[method-assign]
+    res = ls.run(progress=False)
+    assert losses and np.isfinite(losses).all()  # it trained
+    assert len(ls.epoch_rows) == 10
+    pol = aoi_frame(res.network.aoi)
+    pol = pol[pol["kind"] == "policy"]
+    ages = {}
+    for origin in (1, 3):
+        g = pol[(pol["receiver"] == 0) & (pol["origin"] == origin)]
+        assert len(g) > 3, origin
+        steps, refs = g["step"].to_numpy(), g["ref"].to_numpy()
+        for n, h in enumerate(held):
+            k = np.searchsorted(steps, n, side="right") - 1
+            assert h[0, origin] == (refs[k] if k >= 0 else -1), (n, origin)
+        ages[origin] = np.mean([n - h[0, origin] for n, h in enumerate(held) if h[0, origin] >= 0])
+    assert ages[3] > ages[1] + 1  # each hop adds its own wait for the channel
