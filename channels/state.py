@@ -112,7 +112,7 @@ def network_state(
     can pass ``log_from`` (AoI rows, delivery rows already saved) and get only the rows
     after those; ``st["log_rows"]`` holds the full lengths.
     """
-    if getattr(net, "engine", "simpy") == "compiled":
+    if net.engine == "compiled":
         return net.to_state(log_from)  # type: ignore[attr-defined]
     if net.pending:
         raise RuntimeError("network_state: transmissions still unresolved; flush first")
@@ -141,7 +141,7 @@ def network_state(
 
 def load_network_state(net: Network, st: dict[str, Any], arrays: dict[str, np.ndarray]) -> None:
     """Restore a state from ``network_state`` into a freshly built network of the same config."""
-    if getattr(net, "engine", "simpy") == "compiled":
+    if net.engine == "compiled":
         net.load_state(st, arrays)  # type: ignore[attr-defined]
         return
     for node, ns in zip(net.nodes, st["nodes"], strict=True):

@@ -27,7 +27,8 @@ import numpy as np
 import pandas as pd
 import simpy
 
-from channels import ACT, PHASES, TRAIN, ItemSizes, Network
+from channels import ACT, PHASES, TRAIN, ItemSizes
+from channels.engine import build_network
 from channels.intervals import Run
 from cosim import checkpoints, stopping
 from cosim.checkpoints import damaged, read_sealed
@@ -137,10 +138,13 @@ class Lockstep:
         self.env = simpy.Environment(initial_time=PHASES * start_step * sc.network.slots_per_step)
         replay_cap = int(getattr(sc.learner, "replay_capacity", sc.aoi.replay_window))
         try:
-            self.net = Network(
+            # learning runs use the SimPy engine: it stops at step ends and hands over
+            # completed policies and tuples through these hooks
+            self.net = build_network(
                 sc.network,
                 sizes,
                 rng=np.random.default_rng(ss["network"]),
+                engine="simpy",
                 env=self.env,
                 replay_capacity=replay_cap,
                 end_slot=sc.slots,

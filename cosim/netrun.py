@@ -12,10 +12,9 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-import simpy
 
-from channels import Network
-from channels.network import PHASES, DeliveryLog
+from channels.engine import NetworkEngine, build_network, choose_engine
+from channels.network import DeliveryLog
 from cosim import checkpoints, stopping
 from cosim.analytics import aoi_frame, aoi_summary
 from cosim.checkpoints import damaged, read_sealed, seal
@@ -34,7 +33,7 @@ def seeds(root: int) -> dict[str, np.random.SeedSequence]:
     return {"network": net, "task": task, "learner": learner, "extra": extra}
 
 
-def build_traffic_network(sc: Scenario, start_slot: int = 0) -> Network:
+def build_traffic_network(sc: Scenario, start_slot: int = 0) -> NetworkEngine:
     """The scenario's network fed by its traffic; ``start_slot`` > 0 when resuming."""
     traffic = sc.traffic or TrafficConfig()
     sources = None
@@ -42,22 +41,12 @@ def build_traffic_network(sc: Scenario, start_slot: int = 0) -> Network:
         chosen = set(traffic.sources)
         sources = [i in chosen for i in range(sc.n_agents)]
     try:
-        if _use_compiled(sc, traffic):
-            from channels.compiled import CompiledNetwork
-
-            return CompiledNetwork(  # type: ignore[return-value]
-                sc.network,
-                traffic_sizes(sc, traffic),
-                rng=np.random.default_rng(seeds(sc.seed)["network"]),
-                sources=sources,
-                replay_capacity=sc.aoi.replay_window,
-                end_slot=sc.slots,
-            )
-        return Network(
+        return build_network(
             sc.network,
             traffic_sizes(sc, traffic),
             rng=np.random.default_rng(seeds(sc.seed)["network"]),
-            env=simpy.Environment(initial_time=PHASES * start_slot),
+            engine=_engine(sc, traffic),
+            start_slot=start_slot,
             sources=sources,
             replay_capacity=sc.aoi.replay_window,
             end_slot=sc.slots,
@@ -67,24 +56,20 @@ def build_traffic_network(sc: Scenario, start_slot: int = 0) -> Network:
         raise ConfigError(f"network.{field}", problem) from None
 
 
-def _use_compiled(sc: Scenario, traffic: TrafficConfig) -> bool:
-    """``network.engine``: compiled where it can run the scenario (``auto``), or as asked."""
-    engine = sc.network.engine
-    if engine == "simpy":
-        return False
-    from channels.compiled import unsupported
-
-    reason = unsupported(sc.network, traffic_sizes(sc, traffic), sc.slots, sc.aoi.replay_window)
-    if reason is None:
-        return True
-    if engine == "compiled":
+def _engine(sc: Scenario, traffic: TrafficConfig) -> str:
+    """``network.engine`` resolved (``channels.engine.choose_engine``); asking for the
+    compiled engine where it cannot run is a one-line error."""
+    engine, reason = choose_engine(
+        sc.network, traffic_sizes(sc, traffic), sc.slots, sc.aoi.replay_window
+    )
+    if sc.network.engine == "compiled" and reason is not None:
         raise ConfigError("network.engine", f"the compiled engine cannot run {reason}")
-    return False
+    return engine
 
 
 @dataclass
 class RunResult:
-    network: Network
+    network: NetworkEngine
     steps: int
     wall_s: float
     extra: dict[str, Any]
@@ -124,7 +109,7 @@ def read_npz(path: Path) -> dict[str, np.ndarray]:
 
 
 def save_log_part(
-    net: Network, path: Path, parts: LogParts
+    net: NetworkEngine, path: Path, parts: LogParts
 ) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     """Write the log rows added since the last checkpoint as the next part file beside
     ``path``; return the network state and the arrays left for the checkpoint proper.
@@ -172,7 +157,7 @@ def load_log_parts(
 
 
 def save_traffic_checkpoint(
-    net: Network, sc: Scenario, path: Path, steps: int, wall: float, parts: LogParts
+    net: NetworkEngine, sc: Scenario, path: Path, steps: int, wall: float, parts: LogParts
 ) -> None:
     """The network after ``steps`` steps, atomically: a new log part, then the state."""
     state, arrays = save_log_part(net, path, parts)
@@ -186,7 +171,7 @@ def save_traffic_checkpoint(
     checkpoints.write(path, _npz_bytes(__meta__=np.array(json.dumps(meta)), **arrays))
 
 
-def load_traffic_checkpoint(sc: Scenario, path: Path) -> tuple[Network, int, float, LogParts]:
+def load_traffic_checkpoint(sc: Scenario, path: Path) -> tuple[NetworkEngine, int, float, LogParts]:
     """Rebuild the network saved in ``path`` (or in its previous generation when the newest
     is damaged): (network, steps done, wall seconds so far, the log parts to continue)."""
     if (path.parent / "summary.json").is_file():
@@ -201,7 +186,9 @@ def load_traffic_checkpoint(sc: Scenario, path: Path) -> tuple[Network, int, flo
     return checkpoints.load_newest(path, lambda p: _load_traffic_generation(sc, p))
 
 
-def _load_traffic_generation(sc: Scenario, path: Path) -> tuple[Network, int, float, LogParts]:
+def _load_traffic_generation(
+    sc: Scenario, path: Path
+) -> tuple[NetworkEngine, int, float, LogParts]:
     from channels.state import load_network_state
 
     arrays = read_npz(path)

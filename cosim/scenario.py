@@ -266,9 +266,9 @@ def _check_engine(base: Scenario, traffic: TrafficConfig | None) -> None:
             "the compiled engine runs network-only scenarios (a traffic section); "
             "learning runs use the simpy engine",
         )
-    from channels.compiled import unsupported
+    from channels.engine import choose_engine
 
-    reason = unsupported(
+    _, reason = choose_engine(
         base.network, traffic_sizes(base, traffic), base.slots, base.aoi.replay_window
     )
     if reason is not None:

@@ -50,7 +50,7 @@ def _short(data: dict[str, Any]) -> dict[str, Any]:
 def cases() -> list[Case]:
     """Every shipped scenario's base at a short length (network-only ones on both
     engines), and every run of the CI-sized sweeps under ``scenarios/tiny`` (first seed)."""
-    from cosim.configload import build
+    from cosim.configload import ConfigError, build
     from cosim.scenario import scenario_from_dict
     from cosim.sweep import SweepConfig, plan
 
@@ -63,7 +63,8 @@ def cases() -> list[Case]:
                 data = {**base, "network": {**base["network"], "engine": engine}}
                 try:
                     scenario_from_dict(data)
-                except Exception:  # the compiled engine cannot run this one
+                except ConfigError as exc:  # the compiled engine cannot run this one
+                    assert exc.path == "network.engine", exc
                     continue
                 out.append(Case(f"{path.stem}[{engine}]", data))
         else:

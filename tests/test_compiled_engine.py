@@ -687,3 +687,24 @@ def test_a_run_on_a_terminal_says_when_it_compiles_the_kernels(
     monkeypatch.setattr(channels.compiled, "_warm", False)
     run_traffic(sc, progress=True)
     assert "compiling the network kernels" in capsys.readouterr().err
+
+
+def test_both_engines_satisfy_the_one_engine_interface() -> None:
+    from channels.engine import NetworkEngine, build_network, choose_engine
+    from cosim.scenario import scenario_from_dict, traffic_sizes
+
+    data = {"steps": 50, "network": {"channel": {"kind": "bernoulli", "p": 0.3}}, "traffic": {}}
+    sc = scenario_from_dict(data)
+    sizes = traffic_sizes(sc, sc.traffic)
+    assert choose_engine(sc.network, sizes, sc.slots, 100) == ("compiled", None)
+    nets = [
+        build_network(sc.network, sizes, rng=np.random.default_rng(0), engine=e, end_slot=50)
+        for e in ("simpy", "compiled")
+    ]
+    for net, engine in zip(nets, ("simpy", "compiled"), strict=True):
+        assert isinstance(net, NetworkEngine) and net.engine == engine
+        net.run_slots(50)
+    assert len(nets[0].deliveries) == len(nets[1].deliveries) > 0
+    outage = scenario_from_dict({**data, "network": {**data["network"], "delay_slots": 2}})
+    engine, reason = choose_engine(outage.network, sizes, outage.slots, 100)
+    assert engine == "simpy" and reason == "delay_slots > 0"

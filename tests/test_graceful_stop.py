@@ -97,7 +97,10 @@ def test_sigterm_checkpoints_and_resume_equals_uninterrupted(tmp_path: Path, dat
 
 def test_a_second_signal_exits_at_once(tmp_path: Path) -> None:
     f = tmp_path / "s.yaml"
-    f.write_text(yaml.safe_dump({**NET, "steps": 5_000_000}))
+    # checkpoints 20,000 steps apart: the graceful stop after the first signal waits for the
+    # next one, long enough (about a second) for the second signal to land before it
+    data = {**NET, "steps": 5_000_000, "traffic": {"checkpoint_every": 20_000}}
+    f.write_text(yaml.safe_dump(data))
     out = tmp_path / "run"
     proc = _start(["run", str(f), "--out", str(out), "--quiet"])
     _wait_for("checkpoint.log-*.npz", out, proc)
@@ -106,7 +109,7 @@ def test_a_second_signal_exits_at_once(tmp_path: Path) -> None:
         assert stopping.requested() == signal.SIGTERM
     assert stopping.requested() is None
     proc.send_signal(signal.SIGTERM)
-    time.sleep(0.5)  # two at once would reach the handler as one
+    time.sleep(0.1)  # two at once would reach the handler as one
     proc.send_signal(signal.SIGTERM)
     proc.communicate(timeout=60)
     assert proc.returncode == -signal.SIGTERM  # killed by the signal itself, no grace
