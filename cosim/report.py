@@ -540,16 +540,22 @@ over about as many)."""
 _SPEED_NOTE = (
     f"The first epoch at which the seed mean of the {SPEED_WINDOW}-epoch trailing mean "
     "train reward reaches each level (empty: never within the run): the baselines' noise-free "
-    "rewards, and each level's value in brackets. See cosim/variance.py (epochs_to_reach)."
+    "rewards and 90 % of the lowest config's final train reward, each level's value in "
+    "brackets. See cosim/variance.py (epochs_to_reach)."
 )
 
 
 def _speed_levels(d: Data) -> dict[str, float]:
-    """The baselines' rewards (one task group: the levels the learners are read against)."""
+    """The baselines' rewards (one task group: the levels the learners are read against),
+    and 90 % of the lowest config's final train reward (a level every config reaches)."""
     b = d.baselines
     if b.empty or b["group"].nunique() != 1:
         return {}
-    return {str(r.baseline): float(r.reward) for r in b.itertuples()}
+    levels = {str(r.baseline): float(r.reward) for r in b.itertuples()}
+    final = _final_train(d.epochs, d.window).groupby(d.runs.set_index("run")["label"]).mean()
+    if len(final):
+        levels["0.9 x lowest final"] = 0.9 * float(final.min())
+    return levels
 
 
 def _speed_markdown(t: pd.DataFrame) -> list[str]:

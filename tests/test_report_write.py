@@ -206,7 +206,8 @@ def test_baselines_variance_and_posthoc_evaluation(
     assert "## Training variance" in md
     # learning speed: one column per baseline level, the epoch or nothing
     speed = pd.read_csv(rep / "learning_speed.csv").set_index("label")
-    assert len(speed.columns) == 4 and "## Learning speed" in md
+    assert len(speed.columns) == 5 and "## Learning speed" in md
+    assert speed.columns[-1].startswith("0.9 x lowest final (") and speed.iloc[:, -1].notna().all()
     assert speed.columns[0] == f"random ({b.loc['random', 'reward']:.3f})"
     still = f"stand still ({b.loc['stand still', 'reward']:.3f})"
     assert np.isnan(speed.loc["random", still])  # random actions never stand still's level
