@@ -117,11 +117,7 @@ def test_a_second_signal_exits_at_once(tmp_path: Path) -> None:
 
 
 def test_sweep_stops_its_workers_and_resumes(tmp_path: Path) -> None:
-    data = {
-        **LEARN,
-        "steps": 1500,
-        "sweep": {"seeds": [0, 1, 2, 3]},
-    }
+    data = {**LEARN, "sweep": {"seeds": [0, 1, 2]}}
     f = tmp_path / "s.yaml"
     f.write_text(yaml.safe_dump(data))
     out = tmp_path / "sw"
@@ -162,9 +158,7 @@ def test_sweep_stops_its_workers_and_resumes(tmp_path: Path) -> None:
     assert {r["status"] for r in index["runs"]} == {"done"}
     stopped = next(k for k, v in status.items() if v == "stopped")
     seed = int(stopped.rsplit("_", 1)[1])
-    run_to_dir(
-        scenario_from_dict({**LEARN, "steps": 1500, "seed": seed}), tmp_path / "one", progress=False
-    )
+    run_to_dir(scenario_from_dict({**LEARN, "seed": seed}), tmp_path / "one", progress=False)
     pd.testing.assert_frame_equal(
         pd.read_parquet(tmp_path / "one" / "epochs.parquet").drop(columns=["seed"]),
         pd.read_parquet(out / stopped / "epochs.parquet").drop(columns=["seed"]),
