@@ -8,8 +8,7 @@ import os
 from pathlib import Path
 
 import pytest
-
-from tests.harness import GOLDEN, Case, all_hashes, cases, portable_hashes, run_case
+from harness import GOLDEN, Case, all_hashes, cases, portable_hashes, run_case
 
 CASES = cases()
 UPDATE = os.environ.get("COSIM_UPDATE_GOLDEN") == "1"
