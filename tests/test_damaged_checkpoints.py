@@ -11,17 +11,13 @@ from pathlib import Path
 import pandas as pd
 import pytest
 import yaml
+from builders import TINY_3DPG
 
 LEARN = {
     "name": "dmg",
     "steps": 100,
     "task": {"kind": "spread"},
-    "learner": {
-        "kind": "3dpg",
-        "critic": {"hidden": [16, 8]},
-        "batch_size": 8,
-        "learning_starts": 16,
-    },
+    "learner": dict(TINY_3DPG),
     "train": {"checkpoint_every": 1, "eval_every": 0},
 }
 NET = {

@@ -13,6 +13,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 import yaml
+from builders import TINY_3DPG
 
 from cosim import checkpoints
 from cosim.cli import EXIT_NO_SPACE, EXIT_USER_ERROR, main
@@ -21,12 +22,7 @@ LEARN = {
     "name": "disk",
     "steps": 150,
     "task": {"kind": "spread"},
-    "learner": {
-        "kind": "3dpg",
-        "critic": {"hidden": [16, 8]},
-        "batch_size": 8,
-        "learning_starts": 16,
-    },
+    "learner": dict(TINY_3DPG),
     "train": {"checkpoint_every": 1, "eval_every": 0},
 }
 

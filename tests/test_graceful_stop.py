@@ -12,6 +12,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 import yaml
+from builders import TINY_3DPG
 
 from cosim import stopping
 from cosim.runner import run_to_dir
@@ -23,12 +24,7 @@ LEARN = {
     "steps": 800,
     "network": {"channel": {"kind": "bernoulli", "p": 0.5}},
     "task": {"kind": "spread"},
-    "learner": {
-        "kind": "3dpg",
-        "critic": {"hidden": [16, 8]},
-        "batch_size": 8,
-        "learning_starts": 16,
-    },
+    "learner": dict(TINY_3DPG),
     "train": {"checkpoint_every": 2, "eval_every": 10, "eval_episodes": 1},
 }
 NET = {

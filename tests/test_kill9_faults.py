@@ -26,6 +26,7 @@ from typing import Any
 import pandas as pd
 import pytest
 import yaml
+from builders import TINY_3DPG
 
 from cosim.cli import main
 from cosim.runner import run_to_dir
@@ -49,12 +50,7 @@ LEARN = {
     "steps": 500,
     "network": {"channel": {"kind": "bernoulli", "p": 0.5}},
     "task": {"kind": "spread"},
-    "learner": {
-        "kind": "3dpg",
-        "critic": {"hidden": [16, 8]},
-        "batch_size": 8,
-        "learning_starts": 16,
-    },
+    "learner": dict(TINY_3DPG),
     "train": {"checkpoint_every": 2, "eval_every": 10, "eval_episodes": 1},
 }
 SWEEP = {

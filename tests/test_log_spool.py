@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from builders import TINY_3DPG
 
 from channels import logs as rowlogs
 from channels.aoi import AoiLog
@@ -30,12 +31,7 @@ LEARN = {
     "steps": 150,
     "network": {"channel": {"kind": "bernoulli", "p": 0.5, "bits_per_slot": 15000}},
     "task": {"kind": "spread"},
-    "learner": {
-        "kind": "3dpg",
-        "critic": {"hidden": [16, 8]},
-        "batch_size": 8,
-        "learning_starts": 16,
-    },
+    "learner": dict(TINY_3DPG),
     "train": {"eval_every": 0, "checkpoint_every": 2},
 }
 
