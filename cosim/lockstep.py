@@ -48,6 +48,9 @@ from cosim.progress import Progress
 from cosim.scenario import Scenario, dump_scenario
 from cosim.stopping import Stopped
 
+STORE_FIELDS = ("s", "a", "s2", "r", "terminal")
+"""The tuple store's arrays, as checkpoints hold them."""
+
 
 class TupleStore:
     """Each agent's own recent local tuples and rewards, indexed by step (a ring).
@@ -65,6 +68,7 @@ class TupleStore:
         self.a = np.zeros((horizon, sum(act_dims)), np.float32)
         self.s2 = np.zeros((horizon, sum(obs_dims)), np.float32)
         self.r = np.zeros((horizon, len(obs_dims)), np.float32)
+        self.terminal = np.zeros(horizon, bool)
 
     def put(
         self,
@@ -73,16 +77,26 @@ class TupleStore:
         a: list[np.ndarray],
         s2: list[np.ndarray],
         r: np.ndarray,
+        terminated: bool = False,
     ) -> None:
         k = step % self.h
         self.s[k] = np.concatenate(s)
         self.a[k] = np.concatenate(a)
         self.s2[k] = np.concatenate(s2)
         self.r[k] = r
+        self.terminal[k] = terminated
 
     def global_batch(self, receiver: int, runs: list[Run]) -> tuple[np.ndarray, ...]:
+        """The global tuples of ``runs`` as ``receiver`` stores them: s, a, its reward, s',
+        and whether each step was terminal."""
         steps = np.concatenate([np.arange(a, b) for a, b in runs]) % self.h
-        return self.s[steps], self.a[steps], self.r[steps, receiver].copy(), self.s2[steps]
+        return (
+            self.s[steps],
+            self.a[steps],
+            self.r[steps, receiver].copy(),
+            self.s2[steps],
+            self.terminal[steps],
+        )
 
 
 @dataclass
@@ -184,9 +198,9 @@ class Lockstep:
 
     def _batch(
         self, receiver: int, runs: list[Run]
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        s, a, r, s2 = self.store.global_batch(receiver, runs)
-        return s, a, r, s2
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        s, a, r, s2, terminal = self.store.global_batch(receiver, runs)
+        return s, a, r, s2, terminal
 
     # ------------------------------------------------------------------ the loop
     def _step_loop(self, bar: Progress | None):  # type: ignore[no-untyped-def]
@@ -204,7 +218,14 @@ class Lockstep:
             actions = self.learners.act(states, explore=True)
             check_actions(n, actions)
             res = self.task.step(actions)
-            self.store.put(n, states, actions, res.next_states, np.asarray(res.rewards, np.float32))
+            self.store.put(
+                n,
+                states,
+                actions,
+                res.next_states,
+                np.asarray(res.rewards, np.float32),
+                bool(getattr(res, "terminated", False)),
+            )
             stats.rewards.append(np.asarray(res.rewards, np.float64))
             states = res.next_states
             t_step += 1
@@ -318,7 +339,7 @@ def save_checkpoint(ls: Lockstep, path: Path) -> None:
         "log_parts": ls.log_parts.files,
     }
     tensors = {f"net/{k}": torch.from_numpy(np.ascontiguousarray(v)) for k, v in arrays.items()}
-    for name in ("s", "a", "s2", "r"):
+    for name in STORE_FIELDS:
         tensors[f"store/{name}"] = torch.from_numpy(getattr(ls.store, name).copy())
     tensors["copies"] = torch.from_numpy(ls.copies.copy())
     blob = {"meta": json.dumps(meta), "tensors": tensors, "learners": ls.learners.state_dict()}
@@ -365,9 +386,11 @@ def _load_generation(sc: Scenario, path: Path) -> Lockstep:
     # else a checkpoint of an earlier version, whose arrays hold the whole logs; the next
     # checkpoint then writes them all as its first part
     load_network_state(ls.net, meta["network"], arrays)
-    for name in ("s", "a", "s2", "r"):
+    for name in STORE_FIELDS:
         if f"store/{name}" in tensors:
             saved = tensors[f"store/{name}"].numpy()
+        elif name == "terminal":  # an earlier version had no terminal steps
+            continue
         else:  # an earlier version kept one array per agent
             per_agent = [tensors[f"store/{name}/{i}"].numpy() for i in range(ls.spec.n_agents)]
             saved = np.concatenate(per_agent, axis=1)

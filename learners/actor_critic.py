@@ -143,6 +143,8 @@ class ActorCriticLearners(Learners):
         self._q_online, self._q_target = q[:d, :, 0], q[d:, :, 0]
         self._q_actor = self._actor_pass.out[:, :, 0]
         self._reward = self._batch[:, :, self.state_dim + self.action_dim]
+        self._bootstrap = self._batch[:, :, self.bootstrap_column]
+        self._q_next = torch.empty(d, b, device=dev)
         self._target = torch.empty(d, b, device=dev)
         self._diff = torch.empty(d, b, device=dev)
         self._dq = torch.empty(d, b, 1, device=dev)
@@ -458,7 +460,10 @@ class ActorCriticLearners(Learners):
         # critic step: online critic on (s, a) and target critic on (s', pi'(s')), fused
         torch.index_select(scratch, 0, self._idx_critic, out=x_critic)
         cp.forward()
-        torch.add(self._reward, self._q_target, alpha=cfg.gamma, out=self._target)
+        # r + gamma * Q'(s', pi'(s')), with Q' zeroed after terminal steps (x * 1.0 == x,
+        # so a task that never terminates gets the same numbers as without the factor)
+        torch.mul(self._q_target, self._bootstrap, out=self._q_next)
+        torch.add(self._reward, self._q_next, alpha=cfg.gamma, out=self._target)
         diff = torch.sub(self._q_online, self._target, out=self._diff)
         torch.mul(diff.unsqueeze(-1), dq_scale, out=self._dq)
         cp.backward(self._dq)

@@ -20,7 +20,9 @@ from .replay import BatchedReplay
 
 __all__ = ["Learners", "derive_seed"]
 
-STATE_FORMAT = 1
+STATE_FORMAT = 2
+"""2: replay rows carry the bootstrap column; states of format 1 (rows without it) load
+with every stored tuple non-terminal, which is what format 1 assumed."""
 
 
 def derive_seed(seed: int, stream: int) -> int:
@@ -87,9 +89,7 @@ class Learners(abc.ABC):
         self.act_offsets = tuple(int(x) for x in np.cumsum((0, *act[:-1])))
         self.max_obs, self.max_act = max(obs), max(act)
         d = len(obs)
-        self.replay = BatchedReplay(
-            d, cfg.replay_capacity, 2 * self.state_dim + self.action_dim + 1, self.device
-        )
+        self.replay = BatchedReplay(d, cfg.replay_capacity, self.row_width, self.device)
         # CPU generators whatever the device: sampling indices and noise are a few hundred
         # numbers per step, cheaper on the host, and their streams stay device-independent.
         self.gen_sample = torch.Generator().manual_seed(derive_seed(seed, 1))
@@ -107,12 +107,24 @@ class Learners(abc.ABC):
         return int(agent)
 
     # ----------------------------------------------------------------- replay
-    def store(self, agent: int, s: Any, a: Any, r: Any, s_next: Any) -> None:
+    @property
+    def row_width(self) -> int:
+        """Numbers per replay row: ``[s | a | r | s_next | bootstrap]``."""
+        return 2 * self.state_dim + self.action_dim + 2
+
+    @property
+    def bootstrap_column(self) -> int:
+        """Column of a row's bootstrap factor: 1.0, or 0.0 where the step was terminal."""
+        return 2 * self.state_dim + self.action_dim + 1
+
+    def store(self, agent: int, s: Any, a: Any, r: Any, s_next: Any, terminal: Any = None) -> None:
         """Add complete global tuples to ``agent``'s own replay.
 
         ``s`` / ``s_next``: [B, sum(obs_dims)], local states concatenated in agent order;
-        ``a``: [B, sum(act_dims)]; ``r``: [B], agent's reward. A single tuple may drop the
-        leading axis. Stored as float32.
+        ``a``: [B, sum(act_dims)]; ``r``: [B], agent's reward; ``terminal``: [B] bools, True
+        where the step reached a terminal state (no value is bootstrapped beyond it; None:
+        none did, as with a fixed horizon). A single tuple may drop the leading axis.
+        Stored as float32, the terminal flag as the bootstrap factor ``1 - terminal``.
         """
         agent = self._check_agent("agent", agent)
         rows = [
@@ -122,9 +134,17 @@ class Learners(abc.ABC):
             _as_rows("s_next", s_next, self.state_dim),
         ]
         n = {x.shape[0] for x in rows}
+        if terminal is not None:
+            flags = np.asarray(terminal, dtype=bool).reshape(-1)
+            n.add(flags.shape[0])
         if len(n) != 1:
-            raise ValueError(f"s: s, a, r, s_next need the same batch size, got {sorted(n)}")
-        block = torch.from_numpy(np.concatenate(rows, axis=1)).to(self.device)
+            raise ValueError(
+                f"s: s, a, r, s_next (and terminal) need the same batch size, got {sorted(n)}"
+            )
+        boot = np.ones((rows[0].shape[0], 1), np.float32)
+        if terminal is not None:
+            boot[flags, 0] = 0.0
+        block = torch.from_numpy(np.concatenate([*rows, boot], axis=1)).to(self.device)
         self.replay.add(agent, block)
 
     def replay_size(self, agent: int) -> int:
@@ -181,8 +201,9 @@ class Learners(abc.ABC):
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore a :meth:`state_dict` of a learner built with the same config and sizes."""
-        if state.get("format") != STATE_FORMAT:
-            raise ValueError(f"format: expected {STATE_FORMAT}, got {state.get('format')!r}")
+        fmt = state.get("format")
+        if fmt not in (1, STATE_FORMAT):
+            raise ValueError(f"format: expected {STATE_FORMAT}, got {fmt!r}")
         if state.get("kind") != self.CONFIG.KIND:
             raise ValueError(f"kind: expected {self.CONFIG.KIND!r}, got {state.get('kind')!r}")
         if tuple(state["obs_dims"]) != self.obs_dims or tuple(state["act_dims"]) != self.act_dims:
@@ -190,6 +211,11 @@ class Learners(abc.ABC):
                 f"obs_dims: state is for {state['obs_dims']}/{state['act_dims']}, "
                 f"learner has {list(self.obs_dims)}/{list(self.act_dims)}"
             )
-        self.replay.load_state_dict(state["replay"])
+        replay = state["replay"]
+        if fmt == 1:  # rows without the bootstrap column: every tuple non-terminal
+            data, col = replay["data"], self.bootstrap_column
+            ones = torch.ones(*data.shape[:2], 1, dtype=data.dtype, device=data.device)
+            replay = {**replay, "data": torch.cat([data[..., :col], ones, data[..., col:]], -1)}
+        self.replay.load_state_dict(replay)
         self.gen_sample.set_state(state["rng"]["sample"])
         self.gen_noise.set_state(state["rng"]["noise"])

@@ -2,8 +2,9 @@
 
 Each agent has its own ring buffer (the tuples that reached it through the network), but all
 of them live in one tensor so that a training step gathers every agent's minibatch with one
-indexing operation. A row is ``[s | a | r | s_next | 0]``; the trailing always-zero column is
-what padded inputs (agents with fewer observations than the widest one) gather from.
+indexing operation. A row is the learner's ``[s | a | r | s_next | bootstrap]`` (bootstrap:
+0.0 after a terminal step, else 1.0) and a trailing always-zero column, which is what padded
+inputs (agents with fewer observations than the widest one) gather from.
 """
 
 from __future__ import annotations

@@ -124,6 +124,12 @@ class _GlobalRandomTask(SpreadTask):
         return res._replace(rewards=res.rewards + np.random.default_rng().normal())
 
 
+class _TerminalMidEpisodeTask(SpreadTask):
+    def step(self, actions):  # type: ignore[no-untyped-def]
+        res = super().step(actions)
+        return res._replace(terminated=not res.done)
+
+
 class _StrictTask(SpreadTask):
     def step(self, actions):  # type: ignore[no-untyped-def]
         if any(np.abs(a).max() > 1.0 for a in actions):
@@ -138,6 +144,7 @@ class _StrictTask(SpreadTask):
         (_ShortStateTask, r"state has shape \(5,\), spec says \(6,\)"),
         (_GlobalRandomTask, "different trajectories"),
         (_StrictTask, "out of range"),
+        (_TerminalMidEpisodeTask, "terminated is True but done is False"),
     ],
 )
 def test_broken_tasks_are_caught(task: type[SpreadTask], message: str) -> None:

@@ -57,6 +57,7 @@ def make(
                 rng.uniform(-1, 1, size=(B, a)),
                 rng.normal(size=B),
                 rng.normal(size=(B, s)),
+                terminal=np.arange(B) % 3 == 2,  # every third tuple ends its episode
             )
     return learners
 
@@ -104,6 +105,11 @@ class Reference:
         s2 = rows[:, sd + ad + 1 : 2 * sd + ad + 1]
         return rows[:, :sd], rows[:, sd : sd + ad], rows[:, sd + ad], s2
 
+    def bootstrap(self, i: int) -> torch.Tensor:
+        """1 where the stored tuple continues its episode, 0 where it was terminal."""
+        ln = self.ln
+        return ln.replay.data[i, : ln.replay.size[i], ln.bootstrap_column]
+
     def own_action(self, a: torch.Tensor, i: int) -> torch.Tensor:
         o = self.ln.act_offsets[i]
         return a[:, o : o + self.ln.act_dims[i]]
@@ -117,7 +123,7 @@ class Reference:
                 a2 = self.tower(actors[1, i, i], s2, i)
             else:  # own target tower and target copies of the others
                 a2 = torch.cat([self.tower(actors[1, i, j], s2, j) for j in range(ln.n_agents)], 1)
-            y = r + ln.cfg.gamma * self.q(critics[1, i], s2, a2, i)
+            y = r + ln.cfg.gamma * self.bootstrap(i) * self.q(critics[1, i], s2, a2, i)
         theta = critics[0, i].clone().requires_grad_()
         a_in = self.own_action(a, i) if self.kind == "ddpg" else a
         loss = ((self.q(theta, s, a_in, i) - y) ** 2).mean()

@@ -177,6 +177,13 @@ def test_resume_from_a_checkpoint_of_an_earlier_version(tmp_path: Path) -> None:
         whole = blob["tensors"].pop(f"store/{name}")
         for i in range(2):
             blob["tensors"][f"store/{name}/{i}"] = whole[:, i * width : (i + 1) * width].clone()
+    # and no terminal flags: neither in the tuple store nor as the replay rows' last column
+    blob["tensors"].pop("store/terminal")
+    state = blob["learners"]
+    state["format"] = 1
+    data = state["replay"]["data"]
+    col = data.shape[-1] - 2
+    state["replay"]["data"] = torch.cat([data[..., :col], data[..., col + 1 :]], -1).clone()
     blob["meta"] = json.dumps(meta)
     torch.save(blob, ckpt)
     run_learning(sc, cut, resume=True, progress=False)

@@ -188,9 +188,51 @@ def test_heterogeneous_agents_and_episode_end(fake_module: str, truncate: bool) 
     np.testing.assert_array_equal(states[1], np.array([0, 0, 1, 0], dtype=np.float32))
     res = task.step([np.array([-1.0, 1.0, 0.0, 1.0]), np.array([0.0, 1.0])])
     np.testing.assert_allclose(res.rewards, [-2.0 + 3.0 + 0.5 + 3.0, 20.0])
-    assert res.done is False
-    task.step([np.zeros(4), np.zeros(2)])
-    assert task.step([np.zeros(4), np.zeros(2)]).done is True  # agent "b" ended
+    assert res.done is False and res.terminated is False
+    assert task.step([np.zeros(4), np.zeros(2)]).terminated is False
+    last = task.step([np.zeros(4), np.zeros(2)])
+    assert last.done is True  # agent "b" ended
+    assert last.terminated is (not truncate)  # a time limit is not a terminal state
+
+
+@pytest.mark.parametrize("truncate", [False, True])
+def test_terminal_steps_reach_the_replay_as_no_bootstrap(fake_module: str, truncate: bool) -> None:
+    """Over an ideal channel every agent stores every global tuple in step order; the fake
+    env ends each episode at its third step, terminally or by truncation."""
+    from cosim.lockstep import Lockstep
+    from cosim.scenario import scenario_from_dict
+
+    sc = scenario_from_dict(
+        {
+            "name": "terminal",
+            "seed": 0,
+            "steps": 30,
+            "network": {"topology": {"kind": "full", "n_agents": 2}, "channel": {"kind": "ideal"}},
+            "task": {
+                "kind": "pettingzoo",
+                "env": fake_module,
+                "kwargs": {"truncate": truncate},
+                "horizon": 50,
+            },
+            "learner": {
+                "kind": "3dpg",
+                "critic": {"hidden": [8]},
+                "batch_size": 4,
+                "learning_starts": 8,
+                "replay_capacity": 100,
+            },
+            "train": {"eval_every": 0},
+        }
+    )
+    ls = Lockstep(sc)
+    ls.run(progress=False)
+    ln = ls.learners
+    for i in range(2):
+        n = ln.replay_size(i)
+        assert n >= 27
+        boot = ln.replay.data[i, :n, ln.bootstrap_column].numpy()
+        expected = np.where((np.arange(n) % 3 == 2) & (not truncate), 0.0, 1.0)
+        np.testing.assert_array_equal(boot, expected)
 
 
 def test_fake_env_action_mapping(fake_module: str) -> None:

@@ -67,7 +67,12 @@ class StepResult(NamedTuple):
     rewards: np.ndarray
     """Rewards earned by the step, shape [D], float64."""
     done: bool
-    """True when the epoch/episode ended with this step; the caller then calls reset()."""
+    """True when the epoch/episode ended with this step, for whatever reason (a terminal
+    state, the task's time limit, the horizon); the caller then calls reset()."""
+    terminated: bool = False
+    """True when the step reached a terminal state of the game: nothing is earned after it,
+    so a learner must not bootstrap a value beyond it. An episode cut off by a time limit
+    (truncation, the paper's fixed horizon) has ``done`` without ``terminated``."""
 
 
 @runtime_checkable

@@ -54,6 +54,11 @@ def _episode(task: Task, rng: np.random.Generator, act_rng: np.random.Generator)
             _fail(f"step(): rewards must be {spec.n_agents} finite numbers, got {rewards!r:.80}")
         if not isinstance(res.done, bool | np.bool_):
             _fail(f"step(): done must be a bool, got {type(res.done).__name__}")
+        terminated = getattr(res, "terminated", False)
+        if not isinstance(terminated, bool | np.bool_):
+            _fail(f"step(): terminated must be a bool, got {type(terminated).__name__}")
+        if terminated and not res.done:
+            _fail("step(): terminated is True but done is False (a terminal step ends the epoch)")
         trace.append((states, rewards.astype(np.float64), bool(res.done)))
         if res.done:
             return trace
@@ -79,7 +84,8 @@ def check_task(make: TaskConfig | Callable[[], Task], *, seed: int = 0, epochs: 
     task. Checked: ``spec`` is a valid :class:`TaskSpec`; ``reset`` and ``step`` return one
     finite float state per agent of the sizes in ``spec``; ``step`` returns a
     :class:`StepResult` with one finite reward per agent and a bool ``done`` that is True by
-    ``spec.horizon`` steps; actions outside [-1, 1] are accepted (the task clips them); a
+    ``spec.horizon`` steps, and a bool ``terminated`` only ever True together with ``done``;
+    actions outside [-1, 1] are accepted (the task clips them); a
     wrong number of actions raises ``ValueError``; ``reset`` can be called again after
     ``done`` and the next epoch runs to ``done`` too; the same reset seed and actions give
     the same trajectory; ``close`` works. A task with ``state_dict``/``load_state_dict``

@@ -12,6 +12,10 @@ Mapping onto the `Task` interface:
   Box bounds (-1 -> low, 1 -> high), then reshaped and cast to the Box's shape and dtype;
 - rewards are per agent; `done` is True once any agent is terminated or truncated (a fixed
   agent axis cannot hold an agent that leaves early), or after `horizon` steps;
+  `terminated` is True when any agent was terminated (not merely truncated): the learners
+  then do not bootstrap beyond that step. (When one agent terminates while the others
+  could go on, the episode ends for all of them as a terminal step: the approximation
+  the fixed agent axis forces.) A time limit, the env's or `horizon`, is a truncation;
 - `reset(rng)` seeds the env with one integer drawn from `rng`.
 """
 
@@ -163,9 +167,10 @@ class PettingZooTask:
         self._t += 1
         self._last_obs = self._flatten(obs, self._last_obs)
         r = np.array([float(rewards.get(a, 0.0)) for a in self.agent_ids], dtype=np.float64)
-        ended = any(terms.values()) or any(truncs.values()) or not self.env.agents
+        terminated = any(terms.values())
+        ended = terminated or any(truncs.values()) or not self.env.agents
         self._done = bool(ended or self._t >= self.spec.horizon)
-        return StepResult(list(self._last_obs), r, self._done)
+        return StepResult(list(self._last_obs), r, self._done, bool(terminated))
 
     def close(self) -> None:
         self.env.close()
