@@ -397,6 +397,15 @@ class ActorCriticLearners(Learners):
             *self._actor_pass.matmuls(),
         ]
 
+    def activation_ops(self) -> list[Callable[[], Any]]:
+        """The training step's activation functions alone, on buffers shaped like the step's
+        (the same passes as :meth:`matmul_ops`, forward and backward)."""
+        return [
+            *self._tower_pass.activations(),
+            *self._critic_pass.activations(),
+            *self._actor_pass.activations(),
+        ]
+
     def train_step(self) -> dict[str, float]:
         """One critic step, then one actor step (with the updated critic), then Polyak.
 

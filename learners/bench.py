@@ -179,6 +179,9 @@ def train_bench(
     """Time ``train_step`` (all agents updating) against the plain loop and against the
     step's own matrix products alone (``matmul_floor_ms_per_step``: the same shapes,
     buffers, threads and dtype, see ``ActorCriticLearners.matmul_ops``), in the same run.
+    The step's activation functions alone (``activation_ms_per_step``, exact GELU and tanh
+    forward and backward) are timed the same way: with them the floor is what a step of
+    these networks costs before any bookkeeping (``ratio_to_floor_with_activations``).
 
     The three are timed in alternating chunks of ``chunk`` steps so that load from other
     processes hits them alike; ``ms_per_step`` is the median chunk, ``*_min`` the best.
@@ -204,25 +207,33 @@ def train_bench(
     plain = PlainAgents(cfg, n_agents, obs_dim, act_dim, seed) if baseline else None
     if plain is not None:
         plain.fill(replay_rows)
-    ops = ours.matmul_ops()
+    ops, act_ops = ours.matmul_ops(), ours.activation_ops()
 
     def floor() -> None:
         for op in ops:
             op()
 
+    def activations() -> None:
+        for op in act_ops:
+            op()
+
     for _ in range(warmup):
         ours.train_step()
         floor()
+        activations()
         if plain is not None:
             plain.train_step()
     t_ours: list[float] = []
     t_floor: list[float] = []
+    t_act: list[float] = []
     t_plain: list[float] = []
     for _ in range(max(1, steps // chunk)):
         t_ours.append(_time_chunk(ours.train_step, chunk))
         t_floor.append(_time_chunk(floor, chunk))
+        t_act.append(_time_chunk(activations, chunk))
         if plain is not None:
             t_plain.append(_time_chunk(plain.train_step, chunk))
+    ms, ms_floor, ms_act = (statistics.median(x) for x in (t_ours, t_floor, t_act))
     out: dict[str, Any] = {
         "case": f"3dpg D={n_agents} obs={obs_dim} act={act_dim} critic="
         f"{'-'.join(map(str, cfg.critic.hidden))} actor="
@@ -230,11 +241,13 @@ def train_bench(
         f"torch_threads={torch.get_num_threads()}",
         "agents": n_agents,
         "threads": torch.get_num_threads(),
-        "ms_per_step": statistics.median(t_ours),
+        "ms_per_step": ms,
         "ms_per_step_min": min(t_ours),
-        "matmul_floor_ms_per_step": statistics.median(t_floor),
-        "ratio_to_floor": statistics.median(t_ours) / statistics.median(t_floor),
+        "matmul_floor_ms_per_step": ms_floor,
+        "ratio_to_floor": ms / ms_floor,
         "matmuls_per_step": len(ops),
+        "activation_ms_per_step": ms_act,
+        "ratio_to_floor_with_activations": ms / (ms_floor + ms_act),
         "steps": len(t_ours) * chunk,
         "cpu": cpu_model(),
         "bf16_hardware": bf16_hardware(),

@@ -343,6 +343,33 @@ class MlpPass:
             ops.append(lambda: torch.bmm(grad[0], self.w_t[0], out=self.dx_view))
         return ops
 
+    def activations(self) -> list[Callable[[], Tensor]]:
+        """The pass's activation functions alone, forward then backward (the same calls,
+        shapes and dtype as :meth:`forward` and :meth:`backward`): the elementwise work a
+        benchmark puts beside the matmul floor. The backward calls write to scratch
+        buffers of their own, so repeating them cannot drift into denormal values."""
+        last = self.n_layers - 1
+        ops: list[Callable[[], Tensor]] = [
+            lambda k=k: _activation(self.act, self.z[k], self.h[k]) for k in range(last)
+        ]
+        if self.out_act is not None:
+            out_act, z_last = self.out_act, self.z[last]
+            scratch_out = torch.empty_like(z_last)
+            ops.append(lambda: _activation(out_act, z_last, scratch_out))
+        if not self.n_back:
+            return ops
+        if self.out_act is not None:
+            out_act, z_n = self.out_act, self.z_n[last]
+            ops.append(lambda: activation_backward(out_act, z_n, z_n, z_n))
+        for k in range(last, 0, -1):
+            scratch = torch.empty_like(self.d[k - 1])
+            ops.append(
+                lambda k=k, s=scratch: activation_backward(
+                    self.act, self.d[k - 1], self.z_n[k - 1], self.h_n[k - 1], out=s
+                )
+            )
+        return ops
+
     def forward(self) -> Tensor:
         """Run on the current contents of ``x``; returns the output buffer."""
         last = self.n_layers - 1

@@ -74,3 +74,53 @@ def test_bench_line_has_the_floor_and_the_machine() -> None:
     assert out["threads"] == 1 and out["matmul_floor_ms_per_step"] > 0
     assert out["ratio_to_floor"] == out["ms_per_step"] / out["matmul_floor_ms_per_step"]
     assert out["cpu"] and isinstance(out["bf16_hardware"], bool)
+
+
+def test_the_activation_figure_times_the_steps_own_activations(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """Every activation call of a training step (forward and backward, with its input
+    shape), and no other: the multiset the activation figure times equals the step's."""
+    from collections import Counter
+
+    import numpy as np
+
+    from learners import build_learners, nets
+    from learners.three_dpg import ThreeDpgConfig
+
+    ours = build_learners(ThreeDpgConfig(learning_starts=200, batch_size=32), [6] * 3, [2] * 3, 0)
+    rng = np.random.default_rng(0)
+    for i in range(3):
+        ours.store(
+            i,
+            rng.normal(size=(300, 18)),
+            rng.uniform(-1, 1, (300, 6)),
+            rng.normal(size=300),
+            rng.normal(size=(300, 18)),
+        )
+    seen: Counter[tuple[str, str, tuple[int, ...]]] = Counter()
+    real_fwd, real_bwd = nets._activation, nets.activation_backward
+
+    def fwd(name, z, out):  # type: ignore[no-untyped-def]
+        seen["forward", name, tuple(z.shape)] += 1
+        return real_fwd(name, z, out)
+
+    def bwd(name, grad, pre, post, out=None):  # type: ignore[no-untyped-def]
+        seen["backward", name, tuple(pre.shape)] += 1
+        return real_bwd(name, grad, pre, post, out)
+
+    monkeypatch.setattr(nets, "_activation", fwd)
+    monkeypatch.setattr(nets, "activation_backward", bwd)
+    ours.train_step()
+    step = Counter(seen)
+    seen.clear()
+    ops = ours.activation_ops()
+    for op in ops:
+        op()
+    assert step and seen == step and sum(step.values()) == len(ops)
+
+
+def test_bench_line_has_the_activation_figure() -> None:
+    out = train_bench(steps=2, warmup=1, chunk=1, replay_rows=1300, threads=1, baseline=False)
+    assert out["activation_ms_per_step"] > 0
+    assert out["ratio_to_floor_with_activations"] == out["ms_per_step"] / (
+        out["matmul_floor_ms_per_step"] + out["activation_ms_per_step"]
+    )
