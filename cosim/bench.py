@@ -138,10 +138,12 @@ def bench_network(quick: bool = False) -> list[dict[str, Any]]:
     return lines
 
 
-def bench_train(steps: int = 200, agents: int = 2, threads: int | None = None) -> dict[str, Any]:
+def bench_train(
+    steps: int = 200, agents: int = 2, threads: int | None = None, activation: str = "gelu"
+) -> dict[str, Any]:
     from learners.bench import train_bench
 
-    return train_bench(steps=steps, n_agents=agents, threads=threads)
+    return train_bench(steps=steps, n_agents=agents, threads=threads, critic_activation=activation)
 
 
 # case: (scenario builder, steps) of the long-run memory benchmark

@@ -143,7 +143,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
     threads = _counts(args.threads, "--threads") if args.threads else [None]
     for n in agents:
         for t in threads:
-            print(json.dumps(bench_train(steps=args.steps, agents=n, threads=t)), flush=True)
+            line = bench_train(steps=args.steps, agents=n, threads=t, activation=args.activation)
+            print(json.dumps(line), flush=True)
     return 0
 
 
@@ -279,6 +280,12 @@ def parser() -> argparse.ArgumentParser:
     )
     sp.add_argument(
         "--threads", help="torch threads of the training step, e.g. 1 or 1,2 (default: as set)"
+    )
+    sp.add_argument(
+        "--activation",
+        choices=("gelu", "relu", "tanh"),
+        default="gelu",
+        help="the critic's hidden activation in the training step (paper: gelu)",
     )
     sp.set_defaults(func=cmd_bench)
 

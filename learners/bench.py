@@ -13,6 +13,7 @@ Run: ``python -m learners.bench`` (prints a JSON line).
 from __future__ import annotations
 
 import copy
+import dataclasses
 import json
 import statistics
 import time
@@ -30,10 +31,15 @@ from .three_dpg import ThreeDpgConfig
 __all__ = ["PlainAgents", "bf16_hardware", "cpu_model", "train_bench"]
 
 
-def _mlp(n_in: int, hidden: tuple[int, ...], n_out: int, out: nn.Module | None) -> nn.Sequential:
+_MODULES = {"gelu": nn.GELU, "relu": nn.ReLU, "tanh": nn.Tanh}
+
+
+def _mlp(
+    n_in: int, hidden: tuple[int, ...], n_out: int, out: nn.Module | None, act: str = "gelu"
+) -> nn.Sequential:
     layers: list[nn.Module] = []
     for h in hidden:
-        layers += [nn.Linear(n_in, h), nn.GELU()]
+        layers += [nn.Linear(n_in, h), _MODULES[act]()]
         n_in = h
     layers.append(nn.Linear(n_in, n_out))
     if out is not None:
@@ -52,7 +58,7 @@ class PlainAgents:
         self.agents: list[dict[str, Any]] = []
         for i in range(n_agents):
             actors = [_mlp(obs, cfg.actor.hidden, act, nn.Tanh()) for _ in range(n_agents)]
-            critic = _mlp(s_dim + a_dim, cfg.critic.hidden, 1, None)
+            critic = _mlp(s_dim + a_dim, cfg.critic.hidden, 1, None, cfg.critic.activation)
             oc: OptimizerConfig = cfg.optimizer
             self.agents.append(
                 {
@@ -175,6 +181,7 @@ def train_bench(
     seed: int = 0,
     baseline: bool = True,
     threads: int | None = None,
+    critic_activation: str = "gelu",
 ) -> dict[str, Any]:
     """Time ``train_step`` (all agents updating) against the plain loop and against the
     step's own matrix products alone (``matmul_floor_ms_per_step``: the same shapes,
@@ -186,12 +193,17 @@ def train_bench(
     The three are timed in alternating chunks of ``chunk`` steps so that load from other
     processes hits them alike; ``ms_per_step`` is the median chunk, ``*_min`` the best.
     ``threads``: torch intra-op threads for the whole benchmark (None: as set).
+    ``critic_activation``: the critic's hidden activation (the paper's GELU by default;
+    ``relu`` shows what the exact GELU costs, with different numbers).
     """
     if threads is not None:
         torch.set_num_threads(threads)
     from . import build_learners
 
     cfg = ThreeDpgConfig()
+    cfg = dataclasses.replace(
+        cfg, critic=dataclasses.replace(cfg.critic, activation=critic_activation)
+    )
     obs, act = [obs_dim] * n_agents, [act_dim] * n_agents
     ours = build_learners(cfg, obs, act, seed)
     rng = np.random.default_rng(seed)
@@ -236,7 +248,7 @@ def train_bench(
     ms, ms_floor, ms_act = (statistics.median(x) for x in (t_ours, t_floor, t_act))
     out: dict[str, Any] = {
         "case": f"3dpg D={n_agents} obs={obs_dim} act={act_dim} critic="
-        f"{'-'.join(map(str, cfg.critic.hidden))} actor="
+        f"{'-'.join(map(str, cfg.critic.hidden))} {cfg.critic.activation} actor="
         f"{'-'.join(map(str, cfg.actor.hidden))} batch={cfg.batch_size} "
         f"torch_threads={torch.get_num_threads()}",
         "agents": n_agents,
