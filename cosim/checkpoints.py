@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import TypeVar
 
 from cosim.configload import ConfigError
+from cosim.rundir import CHECKPOINTS, RUN_FILES, RunDir, log_parts_glob
 
 __all__ = [
     "DamagedCheckpoint",
@@ -182,27 +183,13 @@ def remove(path: Path, parts_glob: str | None = None) -> None:
         tmp.unlink(missing_ok=True)
 
 
-RUN_FILES = (
-    "config.yaml",
-    "deliveries.parquet",
-    "aoi.parquet",
-    "epochs.parquet",
-    "learners.pt",
-    "summary.json",
-)
-"""What a finished run directory holds."""
-LEARNING_CHECKPOINT = "checkpoint.pt"
-NETWORK_CHECKPOINT = "checkpoint.npz"
-CHECKPOINTS = (LEARNING_CHECKPOINT, NETWORK_CHECKPOINT)
-
-
 def tidy_finished(out: Path) -> None:
     """Remove what a finished run (``summary.json`` present) no longer needs: checkpoints a
     kill left while they were being removed, and temporary files of interrupted writes."""
-    if not (out / "summary.json").is_file():
+    if not RunDir(out).finished:
         return
     for name in CHECKPOINTS:
-        remove(out / name, f"{Path(name).stem}.log-*.npz")
+        remove(out / name, log_parts_glob(name))
         for tmp in out.glob(f".{Path(name).stem}.log-*.npz.*"):
             tmp.unlink(missing_ok=True)
     for name in RUN_FILES:

@@ -142,7 +142,7 @@ def diagnose_sweep(path: Path, episodes: int = 100) -> pd.DataFrame:
     sw = res if isinstance(res, Sweep) else Sweep.of_run(res)
     rows = []
     for e, run in sw.runs():
-        if (run.path / "learners.pt").is_file():
+        if run.files.learners.is_file():
             rows.append(
                 {"run": e.id, "label": e.label, "seed": e.seed, **diagnose_run(run, episodes)}
             )

@@ -30,7 +30,7 @@ import simpy
 from channels import ACT, PHASES, TRAIN, ItemSizes
 from channels.engine import build_network
 from channels.intervals import Run
-from cosim import checkpoints, stopping
+from cosim import checkpoints, rundir, stopping
 from cosim.checkpoints import damaged, read_sealed
 from cosim.configload import ConfigError, section_errors
 from cosim.divergence import Diverged, RunDiverged, check_actions, check_metrics
@@ -45,6 +45,7 @@ from cosim.netrun import (
 )
 from cosim.outputs import atomic_write_bytes, write_json, write_parquet, write_text
 from cosim.progress import Progress
+from cosim.rundir import RunDir
 from cosim.scenario import Scenario, dump_scenario
 from cosim.stopping import Stopped
 
@@ -312,8 +313,7 @@ def store_rows(sc: Scenario) -> int:
     return tuple_store_rows(sc.network, sc.slots)
 
 
-CHECKPOINT = checkpoints.LEARNING_CHECKPOINT
-LEARNERS = "learners.pt"
+CHECKPOINT = rundir.LEARNING_CHECKPOINT
 
 
 def save_checkpoint(ls: Lockstep, path: Path) -> None:
@@ -422,9 +422,10 @@ def run_learning(
     sc: Scenario, out: Path, *, resume: bool = False, progress: bool | None = None
 ) -> dict[str, Any]:
     """Train a learner scenario and write its results (see the README's Outputs)."""
-    ckpt = out / CHECKPOINT
+    files = RunDir(out)
+    ckpt = files.checkpoint(learning=True)
     if resume:
-        if (out / "summary.json").is_file():
+        if files.finished:
             checkpoints.tidy_finished(out)
             raise ConfigError(
                 "--resume", f"{out} holds a finished run; run without --resume to redo it"
@@ -463,13 +464,13 @@ def run_learning(
     if diverged is not None:
         res.extra["diverged"] = diverged.as_dict()
     out.mkdir(parents=True, exist_ok=True)
-    write_text(out / "config.yaml", dump_scenario(sc))
+    write_text(files.config, dump_scenario(sc))
     aoi = write_logs(res.network, out, res.steps)
-    write_parquet(out / "epochs.parquet", epochs)
+    write_parquet(files.epochs, epochs)
     if diverged is None:
-        save_learners(ls, out / LEARNERS)
+        save_learners(ls, files.learners)
     summary = network_summary(sc, res, aoi)
-    write_json(out / "summary.json", summary)
+    write_json(files.summary, summary)
     checkpoints.tidy_finished(out)  # the outputs and learners.pt replace the checkpoint
     if diverged is not None:
         raise RunDiverged(diverged, out, len(epochs))

@@ -30,6 +30,7 @@ from channels.network import DeliveryLog
 from channels.packets import KIND_NAMES
 from cosim.analytics import aoi_frame, aoi_summary
 from cosim.outputs import write_parquet
+from cosim.rundir import RunDir
 
 __all__ = ["deliveries_frame", "spool_logs", "write_logs"]
 
@@ -48,19 +49,20 @@ def spool_logs(net: Any, out: Path) -> None:
 
 def write_logs(net: Any, out: Path, steps: int) -> pd.DataFrame:
     """Write both log files into ``out``; return the AoI summary (one row per series)."""
+    files = RunDir(out)
     if not (net.deliveries.spooled or net.aoi.spooled):
-        write_parquet(out / "deliveries.parquet", deliveries_frame(net.deliveries))
+        write_parquet(files.deliveries, deliveries_frame(net.deliveries))
         aoi = aoi_frame(net.aoi)
-        write_parquet(out / "aoi.parquet", aoi)
+        write_parquet(files.aoi, aoi)
         return aoi_summary(aoi, steps)
     _write_chunks(
-        out / "deliveries.parquet",
+        files.deliveries,
         _delivery_frames(net.deliveries),
         deliveries_frame(DeliveryLog()),
     )
     summaries: list[pd.DataFrame] = []
     empty = aoi_frame(AoiLog())
-    _write_chunks(out / "aoi.parquet", _aoi_frames(net.aoi, steps, summaries), empty)
+    _write_chunks(files.aoi, _aoi_frames(net.aoi, steps, summaries), empty)
     if not summaries:
         return aoi_summary(empty, steps)
     return pd.concat(summaries, ignore_index=True)

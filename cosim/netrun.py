@@ -15,13 +15,14 @@ import pandas as pd
 
 from channels.engine import NetworkEngine, build_network, choose_engine
 from channels.network import DeliveryLog
-from cosim import checkpoints, stopping
+from cosim import checkpoints, rundir, stopping
 from cosim.analytics import aoi_frame, aoi_summary
 from cosim.checkpoints import damaged, read_sealed, seal
 from cosim.configload import ConfigError
 from cosim.logfiles import spool_logs, write_logs
 from cosim.outputs import atomic_write_bytes, write_json, write_text
 from cosim.progress import Progress
+from cosim.rundir import RunDir
 from cosim.scenario import Scenario, TrafficConfig, dump_scenario, traffic_sizes
 from cosim.stopping import Stopped
 
@@ -75,7 +76,7 @@ class RunResult:
     extra: dict[str, Any]
 
 
-NET_CHECKPOINT = checkpoints.NETWORK_CHECKPOINT
+NET_CHECKPOINT = rundir.NETWORK_CHECKPOINT
 
 
 @dataclass
@@ -174,7 +175,7 @@ def save_traffic_checkpoint(
 def load_traffic_checkpoint(sc: Scenario, path: Path) -> tuple[NetworkEngine, int, float, LogParts]:
     """Rebuild the network saved in ``path`` (or in its previous generation when the newest
     is damaged): (network, steps done, wall seconds so far, the log parts to continue)."""
-    if (path.parent / "summary.json").is_file():
+    if RunDir(path.parent).finished:
         checkpoints.tidy_finished(path.parent)
         raise ConfigError(
             "--resume", f"{path.parent} holds a finished run; run without --resume to redo it"
@@ -313,9 +314,10 @@ def write_network_outputs(sc: Scenario, res: RunResult, out: Path) -> dict[str, 
     A checkpoint left by the run is removed afterwards: it would only duplicate the logs.
     """
     out.mkdir(parents=True, exist_ok=True)
-    write_text(out / "config.yaml", dump_scenario(sc))
+    files = RunDir(out)
+    write_text(files.config, dump_scenario(sc))
     aoi = write_logs(res.network, out, res.steps)
     summary = network_summary(sc, res, aoi)
-    write_json(out / "summary.json", summary)
+    write_json(files.summary, summary)
     checkpoints.tidy_finished(out)  # the checkpoint would only duplicate the logs
     return summary

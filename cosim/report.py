@@ -136,7 +136,7 @@ def gather_posthoc(sw: Sweep, episodes: int) -> pd.Series:
     """Per run: its final learners' noise-free reward on the baselines' episodes."""
     out = {}
     for e, run in sw.runs():
-        if (run.path / "learners.pt").is_file():
+        if run.files.learners.is_file():
             out[e.id] = run.evaluate(episodes)
     return pd.Series(out, dtype=float)
 

@@ -37,9 +37,10 @@ import yaml
 
 from cosim.analytics import segments
 from cosim.configload import ConfigError
+from cosim.rundir import SUMMARY, RunDir, SweepDir
 
-SUMMARY = "summary.json"
-INDEX = "sweep.json"
+INDEX = SweepDir.INDEX
+"""The file that makes a directory a sweep directory."""
 _SCALARS = (str, int, float, bool, type(None))
 
 
@@ -68,24 +69,27 @@ class Run:
         return int(self.summary.get("steps") or self.config.get("steps") or 0)
 
     @property
+    def files(self) -> RunDir:
+        """The paths of the run's files."""
+        return RunDir(self.path)
+
+    @property
     def has_epochs(self) -> bool:
-        return (self.path / "epochs.parquet").is_file()
+        return self.files.epochs.is_file()
 
     def epochs(self) -> pd.DataFrame:
         """One row per epoch (empty for network-only runs)."""
         if not self.has_epochs:
             return pd.DataFrame(columns=["epoch", "seed", "step", "reward"])
-        return pd.read_parquet(self.path / "epochs.parquet")
+        return pd.read_parquet(self.files.epochs)
 
     def deliveries(self, columns: Sequence[str] | None = None) -> pd.DataFrame:
         """One row per delivered fragment; ``columns`` reads only those."""
-        return pd.read_parquet(
-            self.path / "deliveries.parquet", columns=list(columns) if columns else None
-        )
+        return pd.read_parquet(self.files.deliveries, columns=list(columns) if columns else None)
 
     def aoi(self) -> pd.DataFrame:
         """The compact sawtooth table (see ``cosim.analytics``)."""
-        return pd.read_parquet(self.path / "aoi.parquet")
+        return pd.read_parquet(self.files.aoi)
 
     def aoi_summary(self) -> pd.DataFrame:
         """Per series (receiver, origin, kind): time-average, mean peak, p99 and max age."""
@@ -98,7 +102,7 @@ class Run:
         Built from the run's config and its task's sizes, then loaded with the final
         state (networks, copies, optimisers, replay, random streams).
         """
-        path = self.path / "learners.pt"
+        path = self.files.learners
         if not path.is_file():
             what = "a network-only run" if not self.has_epochs else "written before learners.pt"
             raise ConfigError(str(self.path), f"has no learners.pt ({what})")
@@ -200,7 +204,7 @@ class Sweep:
         self._runs: dict[str, Run] = {}
         for e in entries:
             d = path / e.id
-            if (d / SUMMARY).is_file():
+            if RunDir(d).finished:
                 self._runs[e.id] = load_run(d)
 
     @classmethod
@@ -319,21 +323,21 @@ def _read_json(path: Path) -> Any:
 def load_run(path: str | Path) -> Run:
     """A finished run directory (``summary.json`` present)."""
     p = Path(path)
-    if not (p / SUMMARY).is_file():
-        if (p / "config.yaml").is_file():
+    files = RunDir(p)
+    if not files.finished:
+        if files.config.is_file():
             raise ConfigError(str(p), f"is an unfinished run (no {SUMMARY}); run it again")
         raise _not_results(p)
-    cfg_path = p / "config.yaml"
-    config = yaml.safe_load(cfg_path.read_text()) if cfg_path.is_file() else {}
-    return Run(p, config or {}, _read_json(p / SUMMARY))
+    config = yaml.safe_load(files.config.read_text()) if files.config.is_file() else {}
+    return Run(p, config or {}, _read_json(files.summary))
 
 
 def load_sweep(path: str | Path) -> Sweep:
     """A sweep directory (``sweep.json`` present); unfinished runs are listed in ``missing``."""
     p = Path(path)
-    if not (p / INDEX).is_file():
+    if not SweepDir(p).index.is_file():
         raise _not_results(p)
-    index = _read_json(p / INDEX)
+    index = _read_json(SweepDir(p).index)
     try:
         entries = [
             Entry(
@@ -354,7 +358,7 @@ def load_sweep(path: str | Path) -> Sweep:
 def load(path: str | Path) -> Run | Sweep:
     """A run or a sweep directory, whichever ``path`` is."""
     p = Path(path)
-    return load_sweep(p) if (p / INDEX).is_file() else load_run(p)
+    return load_sweep(p) if SweepDir(p).index.is_file() else load_run(p)
 
 
 def _not_results(p: Path) -> ConfigError:

@@ -6,6 +6,7 @@ from pathlib import Path
 from typing import Any
 
 from cosim.configload import ConfigError
+from cosim.rundir import RunDir
 from cosim.scenario import Scenario
 
 
@@ -19,7 +20,8 @@ def run_to_dir(
         from cosim.lockstep import run_learning
 
         return run_learning(sc, out, resume=resume, progress=progress)
-    from cosim.netrun import NET_CHECKPOINT, run_traffic, write_network_outputs
+    from cosim.netrun import run_traffic, write_network_outputs
 
-    res = run_traffic(sc, progress=progress, checkpoint=out / NET_CHECKPOINT, resume=resume)
+    checkpoint = RunDir(out).checkpoint(learning=False)
+    res = run_traffic(sc, progress=progress, checkpoint=checkpoint, resume=resume)
     return write_network_outputs(sc, res, out)

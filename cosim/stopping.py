@@ -69,9 +69,29 @@ def _handler(signum: int, frame: Any) -> None:
 def install() -> None:
     """Turn the signals into stop requests for the rest of this process's life: a sweep's
     worker processes call it at start, so a forwarded stop that arrives between two runs
-    (or before the first) is kept, not fatal."""
+    (or before the first) is kept, not fatal. Signals held back by :func:`blocked` while
+    the process was spawned are delivered now, to the handler."""
     for s in (*SIGNALS, FORWARD):
         signal.signal(s, _handler)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, (*SIGNALS, FORWARD))
+
+
+@contextlib.contextmanager
+def blocked() -> Iterator[None]:
+    """Hold the stop signals back while worker processes are spawned.
+
+    A child inherits the signal mask through fork and exec, so a worker starts with them
+    blocked and :func:`install` unblocks them once its handlers are in place: a Ctrl-C that
+    reaches the process group while a worker is still importing becomes a stop request
+    there instead of a KeyboardInterrupt that kills it (a dead worker breaks the whole
+    pool). This process gets whatever arrived meanwhile as soon as the block ends.
+    """
+    sigs = (*SIGNALS, FORWARD)
+    before = signal.pthread_sigmask(signal.SIG_BLOCK, sigs)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, before)
 
 
 @contextlib.contextmanager

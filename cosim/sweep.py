@@ -57,12 +57,13 @@ from cosim.configload import ConfigError, apply_override, build, to_dict
 from cosim.divergence import RunDiverged
 from cosim.outputs import write_json, write_text
 from cosim.progress import Progress
+from cosim.rundir import RunDir, SweepDir
 from cosim.runner import run_to_dir
 from cosim.scenario import Scenario, dump_scenario, read_yaml, scenario_from_dict, with_overrides
 from cosim.sweepconfig import ConfigEntry, SweepConfig, _sanitise
 
-INDEX = "sweep.json"
-LOCK = ".sweep.lock"
+INDEX = SweepDir.INDEX
+LOCK = SweepDir.LOCK
 _MAX_NAME = 100
 
 
@@ -254,8 +255,7 @@ def _one_thread() -> None:
 
 def _has_checkpoint(learning: bool, d: Path) -> bool:
     """Whether a partial run left a checkpoint (then it continues from there)."""
-    name = checkpoints.LEARNING_CHECKPOINT if learning else checkpoints.NETWORK_CHECKPOINT
-    return checkpoints.exists(d / name)
+    return checkpoints.exists(RunDir(d).checkpoint(learning))
 
 
 def _run_or_continue(sc: Scenario, out: Path) -> dict[str, Any]:
@@ -288,10 +288,10 @@ def _run_one(data: dict[str, Any], path: str, one_thread: bool) -> dict[str, Any
         return {"ok": True, "diverged": str(exc.cause)}
     except Exception as exc:
         with contextlib.suppress(OSError):
-            write_text(out / "error.txt", traceback.format_exc())
+            write_text(RunDir(out).error, traceback.format_exc())
         return {
             "ok": False,
-            "error": f"{type(exc).__name__}: {exc} (traceback in {out}/error.txt)",
+            "error": f"{type(exc).__name__}: {exc} (traceback in {RunDir(out).error})",
             "user": False,
         }
     return {"ok": True, "wall_s": summary.get("wall_s")}
@@ -375,13 +375,10 @@ def _scan(specs: list[RunSpec], out: Path) -> tuple[list[RunSpec], set[str]]:
     are deleted."""
     todo, done = [], set()
     for spec in specs:
-        d = out / spec.id
-        if (d / "summary.json").is_file():
-            stored = (
-                yaml.safe_load((d / "config.yaml").read_text())
-                if (d / "config.yaml").is_file()
-                else None
-            )
+        files = SweepDir(out).run(spec.id)
+        d = files.path
+        if files.finished:
+            stored = yaml.safe_load(files.config.read_text()) if files.config.is_file() else None
             if stored != _resolved(scenario_from_dict(spec.data)):
                 raise ConfigError(
                     str(d),
@@ -393,7 +390,7 @@ def _scan(specs: list[RunSpec], out: Path) -> tuple[list[RunSpec], set[str]]:
         if d.exists():
             if not d.is_dir():
                 raise ConfigError(str(d), "exists and is not a directory")
-            if not (out / INDEX).is_file():
+            if not SweepDir(out).index.is_file():
                 raise ConfigError(
                     str(d), f"exists but is not a finished run and {out} has no {INDEX}"
                 )
@@ -406,7 +403,7 @@ def _scan(specs: list[RunSpec], out: Path) -> tuple[list[RunSpec], set[str]]:
 def _finished_status(d: Path) -> str:
     """``done``, or ``diverged`` for a learning run that stopped on a non-finite number."""
     try:
-        summary = json.loads((d / "summary.json").read_text())
+        summary = json.loads(RunDir(d).summary.read_text())
     except (OSError, ValueError):
         return "done"
     return "diverged" if summary.get("status") == "diverged" else "done"
@@ -572,7 +569,7 @@ def sweep_lock(out: Path) -> Iterator[None]:
     """
     created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
-    path = out / LOCK
+    path = SweepDir(out).lock
     mine = json.dumps(
         {
             "pid": os.getpid(),
@@ -681,7 +678,7 @@ def _run_locked(
     out.mkdir(parents=True, exist_ok=True)
 
     def save() -> None:
-        write_json(out / INDEX, _index(file, overrides, cfg, specs, status, errors))
+        write_json(SweepDir(out).index, _index(file, overrides, cfg, specs, status, errors))
 
     save()
     result = SweepResult(out, len(specs), len(done), 0)
@@ -694,7 +691,12 @@ def _run_locked(
             _executor(backend, workers, client, len(todo)) as (ex, one_thread),
             Progress(len(todo), "sweep", enabled=progress) as bar,
         ):
-            futures = {ex.submit(_run_one, s.data, str(out / s.id), one_thread): s for s in todo}
+            # the first submit spawns the local workers (inline runs must stay stoppable)
+            spawning = backend == "local" and workers > 0
+            with stopping.blocked() if spawning else contextlib.nullcontext():
+                futures = {
+                    ex.submit(_run_one, s.data, str(out / s.id), one_thread): s for s in todo
+                }
             pending = set(futures)
             try:
                 while pending:
