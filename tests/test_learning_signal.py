@@ -1,6 +1,6 @@
 """Learning signal within a CI-sized budget: the learners beat random actions on spread.
 
-Small critics, a constant step size of 3e-3 and Polyak 0.05 make 200 epochs enough for a
+Small critics, a constant step size of 3e-3 and Polyak 0.05 make 100 epochs enough for a
 clear margin; the paper's own configuration needs thousands of epochs (see docs/results).
 """
 
@@ -15,7 +15,7 @@ import pytest
 from cosim.lockstep import Lockstep
 from cosim.scenario import scenario_from_dict
 
-STEPS = 5000
+STEPS = 2500
 EVAL_EPISODES = 30
 
 
