@@ -10,6 +10,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import ClassVar
 
+from channels.registry import register
+
 
 def _doc(text: str, **bounds: object) -> dict[str, object]:
     return {"doc": text, **bounds}
@@ -70,8 +72,9 @@ class ChannelConfig:
 
     def __init_subclass__(cls, **kwargs: object) -> None:
         super().__init_subclass__(**kwargs)
-        if cls.KIND:
-            ChannelConfig.registry[cls.KIND] = cls
+        kind = cls.__dict__.get("KIND")  # a subclass without its own KIND is not a kind
+        if kind:
+            register(ChannelConfig.registry, kind, cls)
 
     @property
     def budget_bits(self) -> float:
@@ -203,8 +206,9 @@ class ScheduleConfig:
 
     def __init_subclass__(cls, **kwargs: object) -> None:
         super().__init_subclass__(**kwargs)
-        if cls.KIND:
-            ScheduleConfig.registry[cls.KIND] = cls
+        kind = cls.__dict__.get("KIND")
+        if kind:
+            register(ScheduleConfig.registry, kind, cls)
 
 
 @dataclass(frozen=True)

@@ -25,6 +25,7 @@ from channels.config import (
     IdealChannelConfig,
 )
 from channels.packets import Packet
+from channels.registry import register
 
 Transmission = tuple[int, list[Packet]]
 NEVER = 1 << 62
@@ -77,15 +78,7 @@ class ChannelModel:
         cfg_cls = cls.__dict__.get("CONFIG")
         if cfg_cls is None:
             return
-        other = ChannelModel._by_config.get(cfg_cls)
-        if other is not None and (other.__module__, other.__qualname__) != (
-            cls.__module__,
-            cls.__qualname__,
-        ):  # a module reload registers the same class again
-            raise TypeError(
-                f"CONFIG: {cfg_cls.__name__} already has the model {other.__qualname__}"
-            )
-        ChannelModel._by_config[cfg_cls] = cls
+        register(ChannelModel._by_config, cfg_cls, cls, "CONFIG")
 
     #: True when hearing depends on who else sent in the slot (collisions).
     joint = False

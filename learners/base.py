@@ -15,7 +15,7 @@ from typing import Any, ClassVar
 import numpy as np
 import torch
 
-from .config import LearnerConfig
+from .config import LearnerConfig, register
 from .replay import BatchedReplay
 
 __all__ = ["Learners", "derive_seed"]
@@ -55,7 +55,7 @@ class Learners(abc.ABC):
         super().__init_subclass__(**kwargs)
         cfg_cls = cls.__dict__.get("CONFIG")
         if cfg_cls is not None:
-            Learners._by_config[cfg_cls] = cls
+            register(Learners._by_config, cfg_cls, cls, "CONFIG")
 
     @classmethod
     def class_for(cls, cfg: LearnerConfig) -> type[Learners]:

@@ -247,6 +247,22 @@ class ExplorationConfig(ConfigBase):
             raise ValueError("theta: theta*dt must be < 2 or the discrete OU process diverges")
 
 
+def register(registry: dict[Any, type], key: Any, cls: type, field: str = "KIND") -> None:
+    """Put ``cls`` under ``key``; refuse a key another definition holds (TypeError naming
+    both). The registry rule of every kind in the project (``channels.registry.register``
+    is the channel side's copy: ``learners`` may not import ``channels``). Registering the
+    same class again (a module reloaded) is allowed."""
+    other = registry.get(key)
+    name = f"{cls.__module__}.{cls.__qualname__}"
+    if other is not None and f"{other.__module__}.{other.__qualname__}" != name:
+        shown = key.__name__ if isinstance(key, type) else repr(key)
+        raise TypeError(
+            f"{field}: {shown} is already registered by "
+            f"{other.__module__}.{other.__qualname__}; {name} defines it again"
+        )
+    registry[key] = cls
+
+
 @dataclass(frozen=True)
 class LearnerConfig(ConfigBase):
     """Base of all learner configs; subclasses with a ``KIND`` register themselves."""
@@ -264,10 +280,7 @@ class LearnerConfig(ConfigBase):
             return
         if kind != kind.lower():
             raise ValueError(f"KIND: registry keys are lower-case, got {kind!r}")
-        other = LearnerConfig.registry.get(kind)
-        if other is not None and other.__qualname__ != cls.__qualname__:
-            raise ValueError(f"KIND: {kind!r} is already registered by {other.__qualname__}")
-        LearnerConfig.registry[kind] = cls
+        register(LearnerConfig.registry, kind, cls)
 
 
 @dataclass(frozen=True)

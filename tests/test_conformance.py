@@ -306,7 +306,11 @@ def test_task_state_round_trip_is_checked() -> None:
 
 
 def test_a_second_model_for_one_config_is_refused() -> None:
-    with pytest.raises(TypeError, match="already has the model"):
+    with pytest.raises(
+        TypeError,
+        match=r"^CONFIG: _FarConfig is already registered by .*_FarChannel; "
+        r".*_Again defines it again$",
+    ):
 
         class _Again(BernoulliChannel):
             CONFIG = _FarConfig

@@ -38,7 +38,7 @@ def test_registry_keys_are_the_lower_case_kinds() -> None:
 
 
 def test_duplicate_kind_is_rejected() -> None:
-    with pytest.raises(ValueError, match="KIND"):
+    with pytest.raises(TypeError, match="KIND: '3dpg' is already registered by"):
 
         @dataclasses.dataclass(frozen=True)
         class Other(LearnerConfig):

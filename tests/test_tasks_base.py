@@ -34,7 +34,11 @@ def test_every_field_documented_and_default_valid(kind: str) -> None:
 
 
 def test_duplicate_kind_is_rejected() -> None:
-    with pytest.raises(TypeError, match="KIND: 'spread' already registered"):
+    with pytest.raises(
+        TypeError,
+        match=r"^KIND: 'spread' is already registered by cosim\.tasks\.spread\.SpreadConfig; "
+        r".*Other defines it again$",
+    ):
 
         @dataclass(frozen=True)
         class Other(TaskConfig):

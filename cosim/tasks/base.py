@@ -16,6 +16,8 @@ from typing import Any, ClassVar, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
+from channels.registry import register
+
 __all__ = [
     "StepResult",
     "Task",
@@ -141,14 +143,7 @@ class TaskConfig:
         kind = cls.__dict__.get("KIND")
         if not kind:
             return
-        previous = TaskConfig.registry.get(kind)
-        same = previous is not None and (previous.__module__, previous.__qualname__) == (
-            cls.__module__,
-            cls.__qualname__,
-        )  # a module reload re-registers the same class
-        if previous is not None and not same:
-            raise TypeError(f"KIND: {kind!r} already registered by {previous.__qualname__}")
-        TaskConfig.registry[kind] = cls
+        register(TaskConfig.registry, kind, cls)
 
     def __post_init__(self) -> None:
         _check_metadata(self)
