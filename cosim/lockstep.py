@@ -87,6 +87,18 @@ class TupleStore:
         self.r[k] = r
         self.terminal[k] = terminated
 
+    def state_dict(self) -> dict[str, np.ndarray]:
+        """The rings, one array per field (copies)."""
+        return {name: getattr(self, name).copy() for name in STORE_FIELDS}
+
+    def load_state_dict(self, state: dict[str, np.ndarray], steps_done: int) -> None:
+        """Restore :meth:`state_dict` of a run ``steps_done`` steps in. A field an earlier
+        version did not keep (the terminal flags) stays all False; a ring an earlier
+        version sized differently gives its newest steps that fit both."""
+        for name in STORE_FIELDS:
+            if name in state:
+                _restore_ring(getattr(self, name), np.asarray(state[name]), steps_done)
+
     def global_batch(self, receiver: int, runs: list[Run]) -> tuple[np.ndarray, ...]:
         """The global tuples of ``runs`` as ``receiver`` stores them: s, a, its reward, s',
         and whether each step was terminal."""
@@ -339,8 +351,8 @@ def save_checkpoint(ls: Lockstep, path: Path) -> None:
         "log_parts": ls.log_parts.files,
     }
     tensors = {f"net/{k}": torch.from_numpy(np.ascontiguousarray(v)) for k, v in arrays.items()}
-    for name in STORE_FIELDS:
-        tensors[f"store/{name}"] = torch.from_numpy(getattr(ls.store, name).copy())
+    for name, ring in ls.store.state_dict().items():
+        tensors[f"store/{name}"] = torch.from_numpy(ring)
     tensors["copies"] = torch.from_numpy(ls.copies.copy())
     blob = {"meta": json.dumps(meta), "tensors": tensors, "learners": ls.learners.state_dict()}
     buf = io.BytesIO()
@@ -386,15 +398,14 @@ def _load_generation(sc: Scenario, path: Path) -> Lockstep:
     # else a checkpoint of an earlier version, whose arrays hold the whole logs; the next
     # checkpoint then writes them all as its first part
     load_network_state(ls.net, meta["network"], arrays)
+    store: dict[str, np.ndarray] = {}
     for name in STORE_FIELDS:
         if f"store/{name}" in tensors:
-            saved = tensors[f"store/{name}"].numpy()
-        elif name == "terminal":  # an earlier version had no terminal steps
-            continue
-        else:  # an earlier version kept one array per agent
+            store[name] = tensors[f"store/{name}"].numpy()
+        elif f"store/{name}/0" in tensors:  # an earlier version kept one array per agent
             per_agent = [tensors[f"store/{name}/{i}"].numpy() for i in range(ls.spec.n_agents)]
-            saved = np.concatenate(per_agent, axis=1)
-        _restore_ring(getattr(ls.store, name), saved, ls.steps_done)
+            store[name] = np.concatenate(per_agent, axis=1)
+    ls.store.load_state_dict(store, ls.steps_done)
     ls.copies[...] = tensors["copies"].numpy()
     ls.learners.load_state_dict(blob["learners"])
     ls.task_rng.bit_generator.state = meta["task_rng"]
