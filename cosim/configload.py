@@ -70,17 +70,28 @@ def load_yaml(text: str) -> Any:
 
 
 @contextlib.contextmanager
-def section_errors(section: str) -> Iterator[None]:
-    """Turn a ``"field: problem"`` ValueError raised while building ``section`` (what only
-    building finds: an env that will not import, a column the global state lacks) into
-    the one-line ConfigError of that section's field; other errors pass unchanged."""
+def section_errors(section: str, *, all_values: bool = False) -> Iterator[None]:
+    """Turn a ``"field: problem"`` ValueError raised under ``section`` into the one-line
+    ConfigError of that section's field.
+
+    The packages below ``cosim`` (``channels``, ``learners``, the tasks) report a bad field
+    as ``ValueError("field: problem")``, since they cannot import ``ConfigError``; this is
+    the one place that reads such a message back. With ``all_values`` (validation: every
+    ValueError there is a user's mistake) a message of another form becomes the section's
+    error too; without it (building: what only building finds, such as an env that will not
+    import) it passes unchanged, as a bug would. A ConfigError passes unchanged.
+    """
     try:
         yield
+    except ConfigError:
+        raise
     except ValueError as exc:
-        fld, sep, problem = str(exc).partition(": ")
-        if not sep or not fld.replace("_", "").replace(".", "").isalnum():
-            raise
-        raise ConfigError(f"{section}.{fld}", problem) from None
+        err = _field_error(exc, section)
+        if err is None:
+            if not all_values:
+                raise
+            err = ConfigError(section, str(exc))
+        raise err from None
 
 
 _E_POWER = re.compile(r"^\s*e\^\(?\s*([-+]?\d+(?:\.\d*)?)\s*\)?\s*$")
@@ -281,11 +292,15 @@ def build(cls: type, data: Any, path: str = "") -> Any:
 
 
 def _as_config_error(exc: Exception, path: str) -> ConfigError:
-    text = str(exc)
-    field, sep, problem = text.partition(": ")
+    return _field_error(exc, path) or ConfigError(path, str(exc))
+
+
+def _field_error(exc: Exception, path: str) -> ConfigError | None:
+    """``"field: problem"`` as the ConfigError of ``path.field`` (None: not that form)."""
+    field, sep, problem = str(exc).partition(": ")
     if sep and re.fullmatch(r"[A-Za-z_][\w.\[\]]*", field):
         return ConfigError(_join(path, field), problem)
-    return ConfigError(path, text)
+    return None
 
 
 def _join(path: str, name: str) -> str:

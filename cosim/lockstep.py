@@ -164,9 +164,9 @@ class Lockstep:
         ]
         self.env = simpy.Environment(initial_time=PHASES * start_step * sc.network.slots_per_step)
         replay_cap = int(getattr(sc.learner, "replay_capacity", sc.aoi.replay_window))
-        try:
-            # learning runs use the SimPy engine: it stops at step ends and hands over
-            # completed policies and tuples through these hooks
+        # learning runs use the SimPy engine: it stops at step ends and hands over
+        # completed policies and tuples through these hooks
+        with section_errors("network", all_values=True):
             self.net = build_network(
                 sc.network,
                 sizes,
@@ -179,9 +179,6 @@ class Lockstep:
                 on_tuples=self._on_tuples,
                 policy_payload=self.learners.policy_params,
             )
-        except ValueError as exc:
-            fld, _, problem = str(exc).partition(": ")
-            raise ConfigError(f"network.{fld}", problem) from None
         self.store = TupleStore(spec.obs_dims, spec.act_dims, store_rows(sc))
         #: version of origin j held by receiver i (-1: the random initial copy)
         self.copies = np.full((spec.n_agents, spec.n_agents), -1, dtype=np.int64)

@@ -18,7 +18,7 @@ from channels.network import DeliveryLog
 from cosim import checkpoints, rundir, stopping
 from cosim.analytics import aoi_frame, aoi_summary
 from cosim.checkpoints import damaged, read_sealed, seal
-from cosim.configload import ConfigError
+from cosim.configload import ConfigError, section_errors
 from cosim.logfiles import spool_logs, write_logs
 from cosim.outputs import atomic_write_bytes, write_json, write_text
 from cosim.progress import Progress
@@ -41,7 +41,7 @@ def build_traffic_network(sc: Scenario, start_slot: int = 0) -> NetworkEngine:
     if traffic.sources is not None:
         chosen = set(traffic.sources)
         sources = [i in chosen for i in range(sc.n_agents)]
-    try:
+    with section_errors("network", all_values=True):
         return build_network(
             sc.network,
             traffic_sizes(sc, traffic),
@@ -52,9 +52,6 @@ def build_traffic_network(sc: Scenario, start_slot: int = 0) -> NetworkEngine:
             replay_capacity=sc.aoi.replay_window,
             end_slot=sc.slots,
         )
-    except ValueError as exc:
-        field, _, problem = str(exc).partition(": ")
-        raise ConfigError(f"network.{field}", problem) from None
 
 
 def _engine(sc: Scenario, traffic: TrafficConfig) -> str:

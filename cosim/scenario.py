@@ -27,6 +27,7 @@ from cosim.configload import (
     build,
     load_yaml,
     parse_override,
+    section_errors,
     to_dict,
 )
 
@@ -240,20 +241,14 @@ def _check_network(net: NetworkConfig, traffic: TrafficConfig | None) -> None:
             f"tests about {pairs_to_test(topo):.2g} point pairs (at most {MAX_PAIRS:.0e}); "
             "lower n_agents or radius",
         )
-    try:
+    with section_errors("network.topology", all_values=True):
         check(topo)
-    except ValueError as exc:
-        fld, _, problem = str(exc).partition(": ")
-        raise ConfigError(f"network.topology.{fld}", problem) from None
     if traffic is not None:
         values = 2 * traffic.state_dim + traffic.action_dim
-        try:
+        with section_errors("network", all_values=True):
             check_sizes(
                 ItemSizes(traffic.policy_params, values, net.encoding, net.channel.budget_bits)
             )
-        except ValueError as exc:
-            fld, _, problem = str(exc).partition(": ")
-            raise ConfigError(f"network.{fld}", problem) from None
 
 
 def _check_engine(base: Scenario, traffic: TrafficConfig | None) -> None:
@@ -309,10 +304,8 @@ def _check_implemented(net: NetworkConfig, task: Any, learner: Any) -> None:
     """Every kind named has something that builds it (a plugin may define only a config)."""
     from channels.models import model_for
 
-    try:
+    with section_errors("network", all_values=True):  # "channel.kind: ..."
         model_for(net.channel)
-    except ValueError as exc:
-        raise ConfigError("network.channel.kind", str(exc).partition(": ")[2]) from None
     from channels.config import AlternateScheduleConfig, ShareScheduleConfig
 
     if not isinstance(net.schedule, AlternateScheduleConfig | ShareScheduleConfig):
@@ -329,10 +322,8 @@ def _check_implemented(net: NetworkConfig, task: Any, learner: Any) -> None:
     if learner is not None:
         from learners import Learners
 
-        try:
+        with section_errors("learner", all_values=True):
             Learners.class_for(learner)
-        except ValueError as exc:
-            raise ConfigError("learner.kind", str(exc).partition(": ")[2]) from None
 
 
 def read_yaml(path: str | Path) -> dict[str, Any]:
