@@ -55,6 +55,16 @@ def test_every_task_kind_conforms(kind: str) -> None:
     check_task(TaskConfig.registry[kind]())
 
 
+@pytest.mark.parametrize("n", [4, 8])
+def test_the_many_agent_spread_settings_conform(n: int) -> None:
+    """The settings of the many-agent studies: as many landmarks as agents, coverage."""
+    check_task(
+        SpreadConfig(
+            n_agents=n, n_landmarks=n, coordination=False, observation=("landmarks", "others")
+        )
+    )
+
+
 # --------------------------------------------------------------------- broken channels
 @dataclass(frozen=True)
 class _FarConfig(BernoulliChannelConfig):
