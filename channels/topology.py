@@ -142,6 +142,27 @@ def neighbours(cfg: TopologyConfig) -> Neighbours:
     return tuple(tuple(sorted(a)) for a in adj)
 
 
+def hop_distances(cfg: TopologyConfig) -> np.ndarray:
+    """``[D, D]`` int array: the fewest hops from node i to node j (0 on the diagonal, -1
+    where j cannot be reached), a breadth-first search from every node."""
+    nb = neighbours(cfg)
+    n = len(nb)
+    out = np.full((n, n), -1, dtype=np.int64)
+    for src in range(n):
+        out[src, src] = 0
+        frontier, d = [src], 0
+        while frontier:
+            d += 1
+            nxt = []
+            for u in frontier:
+                for v in nb[u]:
+                    if out[src, v] < 0:
+                        out[src, v] = d
+                        nxt.append(v)
+            frontier = nxt
+    return out
+
+
 def components(adj: list[set[int]]) -> list[set[int]]:
     seen: set[int] = set()
     parts: list[set[int]] = []

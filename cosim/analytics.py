@@ -181,3 +181,82 @@ def ccdf(df: pd.DataFrame, steps: int, xs: Iterable[int] | None = None) -> pd.Da
                 }
             )
     return pd.DataFrame(rows, columns=["receiver", "origin", "kind", "x", "p"])
+
+
+HOP_COLUMNS = ["label", "kind", "hops", "mean", "std", "pairs", "runs", "reference"]
+
+
+def pair_hops(config: dict, n_agents: int) -> np.ndarray:
+    """``[D, D]`` hops between agents as a run's network carries traffic: the topology's
+    shortest paths, except that the ideal channel is a central bus (every pair one hop)."""
+    from channels.config import TopologyConfig
+    from channels.topology import hop_distances
+
+    net = config.get("network") or {}
+    if (net.get("channel") or {}).get("kind") == "ideal":
+        return np.ones((n_agents, n_agents), dtype=np.int64) - np.eye(n_agents, dtype=np.int64)
+    topo = dict(net.get("topology") or {})
+    topo["edges"] = tuple(tuple(e) for e in topo.get("edges") or ())
+    return hop_distances(TopologyConfig(**topo))
+
+
+def flooding_reference(hops: np.ndarray, config: dict) -> np.ndarray:
+    """The mean policy age at ``hops`` hops from a lone flooding source on a line of
+    Bernoulli(p) channels, one fragment per policy and one slot per step: hops / p - 1
+    (derived and tested in ``tests/test_netrun_closed_forms.py``). A lower reference
+    for real runs, where every agent floods and a policy takes several fragments; NaN
+    where the run's channel is not Bernoulli or a step is not one slot. A propagation
+    delay of D slots adds D per hop."""
+    net = config.get("network") or {}
+    channel = net.get("channel") or {}
+    out = np.full(np.shape(hops), np.nan)
+    if channel.get("kind") == "bernoulli" and int(net.get("slots_per_step", 1)) == 1:
+        h = np.asarray(hops, dtype=np.float64)
+        out = h / float(channel["p"]) - 1.0 + h * float(net.get("delay_slots", 0))
+    return out
+
+
+def aoi_by_hops(
+    summary: pd.DataFrame, hops: dict[str, np.ndarray], references: dict
+) -> pd.DataFrame:
+    """Time-average AoI of the policy and data series against the hop distance between
+    receiver and origin, per config label (``summary``: a sweep's tidy AoI summary with
+    ``run`` and ``label``; ``hops``: per run id, its :func:`pair_hops`; ``references``: per
+    run id, a function of hops giving the policy reference, or None).
+
+    ``mean`` is the mean over the label's runs of each run's mean over its pairs at that
+    distance, ``std`` the spread of those run means (NaN for one run); ``reference`` the
+    policy reference (the mean over runs where it is defined)."""
+    rows = summary[summary["kind"].astype(str).isin(["policy", "data"])]
+    rows = rows[(rows["origin"] >= 0) & (rows["origin"] != rows["receiver"])]
+    if rows.empty:
+        return pd.DataFrame(columns=HOP_COLUMNS)
+    parts = []
+    for run, g in rows.groupby("run", sort=False):
+        h = hops[run][g["receiver"].to_numpy(), g["origin"].to_numpy()]
+        g = g.assign(hops=h)
+        ref = references.get(run)
+        g = g.assign(reference=ref(h) if ref is not None else np.nan)
+        parts.append(g[g["hops"] > 0])
+    tidy = pd.concat(parts, ignore_index=True)
+    per_run = (
+        tidy.groupby(["label", "kind", "hops", "run"], observed=True, sort=False)
+        .agg(mean=("mean", "mean"), pairs=("mean", "size"), reference=("reference", "mean"))
+        .reset_index()
+    )
+    out = (
+        per_run.groupby(["label", "kind", "hops"], observed=True, sort=False)
+        .agg(
+            mean=("mean", "mean"),
+            std=("mean", "std"),
+            pairs=("pairs", "sum"),
+            runs=("run", "nunique"),
+            reference=("reference", "mean"),
+        )
+        .reset_index()
+    )
+    out.loc[out["kind"].astype(str) != "policy", "reference"] = np.nan
+    out["kind"] = out["kind"].astype(str)
+    return out.sort_values(["label", "kind", "hops"], kind="stable")[HOP_COLUMNS].reset_index(
+        drop=True
+    )

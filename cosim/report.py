@@ -4,7 +4,9 @@ Writes into DIR/report (or ``out``): ``report.md`` (the table, then each figure 
 reason it was skipped), ``summary.csv`` (one row per config), ``runs.csv`` (one row per
 run) and PNG figures: reward per epoch (the paper's "comparison with centralized
 training" and "3DPG with communication"), eval reward, a snapshot of the policy AoI at
-agent 1 (the paper's AoI figure), the policy AoI CCDF, data availability and speed.
+agent 1 (the paper's AoI figure), the policy AoI CCDF, data availability, the policy and
+data AoI against the hop distance (``aoi_hops.csv`` too, with the lone-flooding-source
+reference hops / p - 1) and speed.
 Learning runs also get ``baselines.csv`` (random, stand-still, best-constant and, for the
 spread task, nearest-landmark policies scored on the runs' task, drawn as reference lines on
 the reward figures), ``variance.csv`` (the training-variance measures of
@@ -19,6 +21,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -26,10 +29,10 @@ import numpy as np
 import pandas as pd
 import yaml
 
-from cosim.analytics import expand
+from cosim.analytics import aoi_by_hops, expand, flooding_reference, pair_hops
 from cosim.configload import ConfigError
 from cosim.outputs import write_text
-from cosim.results import Sweep, age_counts, age_stats, ccdf_from_counts, load
+from cosim.results import Sweep, age_counts, age_stats, ccdf_from_counts, load, lookup
 from cosim.variance import speed_table, variance_table
 
 AGENT = 0
@@ -60,6 +63,8 @@ class Data:
     """One row per task group x baseline: group, labels, baseline, reward, std, episodes."""
     posthoc: pd.Series = field(default_factory=lambda: pd.Series(dtype=float))
     """Per run id: the post-hoc noise-free evaluation of its final learners."""
+    hops: pd.DataFrame = field(default_factory=pd.DataFrame)
+    """Policy and data AoI against the hop distance (``cosim.analytics.aoi_by_hops``)."""
 
     @property
     def labels(self) -> list[str]:
@@ -84,6 +89,12 @@ class Data:
 
 def gather(sw: Sweep) -> Data:
     data = Data(sw, sw.epochs(), sw.summaries())
+    hops, refs = {}, {}
+    for e, run in sw.runs():
+        n = int(lookup(run.config, "network.topology.n_agents") or 0)
+        hops[e.id] = pair_hops(run.config, n)
+        refs[e.id] = partial(flooding_reference, config=run.config)
+    data.hops = aoi_by_hops(sw.aoi_summary(), hops, refs)
     for e, run in sw.runs():
         aoi = run.aoi()
         c = age_counts(aoi[aoi["kind"].astype(str) == "policy"], run.steps)
@@ -429,6 +440,50 @@ def fig_availability(d: Data, path: Path) -> str:
     )
 
 
+def fig_aoi_hops(d: Data, path: Path) -> str:
+    h = d.hops
+    if h.empty or int(h["hops"].max()) <= 1:
+        raise Skip("every receiver is one hop from every origin")
+    fig, ax = _figure(1, 2, size=(10.0, 4.0))
+    for k, kind in enumerate(("policy", "data")):
+        a = ax[0, k]
+        for label in d.labels:
+            g = h[(h["label"] == label) & (h["kind"] == kind)]
+            if g.empty:
+                continue
+            line = a.errorbar(
+                g["hops"], g["mean"], yerr=g["std"].fillna(0.0), marker="o", capsize=2, label=label
+            )
+            if kind == "policy" and g["reference"].notna().any():
+                a.plot(g["hops"], g["reference"], ls="--", color=line[0].get_color(), lw=1)
+        a.set(xlabel="hops from the origin", ylabel=f"mean {kind} AoI (steps)")
+        if a.lines:
+            a.set_yscale("log")
+            a.legend(fontsize="small")
+        else:
+            a.text(0.5, 0.5, f"no {kind} series", ha="center", va="center", transform=a.transAxes)
+    _save(fig, path)
+    return (
+        "Time-average AoI against the hop distance between receiver and origin (mean ± std "
+        "over seeds of each run's mean over its pairs). Dashed: hops / p - 1, the mean age "
+        "under a lone flooding source with one-fragment policies (a lower reference)."
+    )
+
+
+def hops_markdown(h: pd.DataFrame) -> list[str]:
+    head = ["config", "kind", "hops", "mean AoI", "pairs", "lone-source reference"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in h.to_dict("records"):
+        cells = [str(r["label"]).replace("|", "\\|"), r["kind"], str(int(r["hops"]))]
+        cells += [
+            _pm(r["mean"], r["std"], ".2f"),
+            str(int(r["pairs"])),
+            _num(r["reference"], ".2f"),
+        ]
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
 def fig_speed(d: Data, path: Path) -> str:
     g = d.runs.groupby("label")[["wall_s", "steps_per_s"]].mean().reindex(d.labels)
     fig, ax = _figure(1, 2, size=(max(7.0, 1.6 * len(d.labels) + 3), 4.0))
@@ -448,6 +503,7 @@ FIGURES: list[tuple[str, str, Callable[[Data, Path], str]]] = [
     ("aoi_snapshot", "Policy AoI at agent 1 (snapshot)", fig_aoi_snapshot),
     ("aoi_ccdf", "Policy AoI CCDF", fig_aoi_ccdf),
     ("availability", "Data availability", fig_availability),
+    ("aoi_hops", "AoI by hop distance", fig_aoi_hops),
     ("speed", "Speed", fig_speed),
 ]
 
@@ -512,6 +568,9 @@ def write_report(
             speed = speed_table(d.epochs, SPEED_WINDOW, levels, learning)
             write_text(out / "learning_speed.csv", speed.to_csv(index=False))
             lines += ["## Learning speed", "", *_speed_markdown(speed), "", _SPEED_NOTE, ""]
+    if not d.hops.empty:
+        write_text(out / "aoi_hops.csv", d.hops.to_csv(index=False))
+        lines += ["## AoI by hop distance", "", *hops_markdown(d.hops), "", _HOPS_NOTE, ""]
     lines += ["## Figures", ""]
     for name, title, draw in FIGURES:
         try:
@@ -524,6 +583,14 @@ def write_report(
     write_text(out / "report.md", "\n".join(lines))
     return out
 
+
+_HOPS_NOTE = (
+    "Time-average AoI (steps) of the pairs at each hop distance (the ideal channel is a "
+    "central bus: one hop), mean ± std over seeds; data: the local tuples of that origin. "
+    "Reference: hops / p - 1, a lone flooding source on a line with one-fragment policies "
+    "over Bernoulli(p) (tests/test_netrun_closed_forms.py); real runs, where every agent "
+    "floods and relays share their slots, sit above it. Data: aoi_hops.csv."
+)
 
 _BASELINE_NOTE = (
     "Fixed policies scored noise-free on the runs' task (one set per task; the "

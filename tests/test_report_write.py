@@ -76,7 +76,11 @@ def test_every_figure_and_table_is_written(report: tuple[Path, Path]) -> None:
     md = (rep / "report.md").read_text()
     for name in FIGURES:
         assert f"]({name}.png)" in md
-    assert "skipped" not in md
+    # on two agents every pair is one hop apart: only the hop figure has nothing to show
+    assert md.count("skipped") == 1
+    assert "**AoI by hop distance**: skipped: every receiver is one hop" in md
+    hops = pd.read_csv(rep / "aoi_hops.csv")
+    assert set(hops["hops"]) == {1} and {"policy", "data"} <= set(hops["kind"])
     table = pd.read_csv(rep / "summary.csv")
     assert list(table["label"]) == ["random", "net,p=0.3679", "net,p=0.0183"]
     assert len(pd.read_csv(rep / "runs.csv")) == 6
