@@ -337,10 +337,10 @@ class CompiledNetwork:
         return [int(c) / steps if steps else 0.0 for c in done]
 
     # ------------------------------------------------------------------ checkpoints
-    def to_state(
+    def state_dict(
         self, log_from: tuple[int, int] = (0, 0)
     ) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
-        """The whole state between two calls of ``run_slots`` (see ``network_state``)."""
+        """The whole state between two calls of ``run_slots`` (see ``NetworkEngine``)."""
         st = {
             "engine": self.engine,
             "rng": self.rng.bit_generator.state,
@@ -351,7 +351,8 @@ class CompiledNetwork:
         arrays["delivery_rows"] = self.deliveries.array(log_from[1])
         return st, arrays
 
-    def load_state(self, st: dict[str, Any], arrays: dict[str, np.ndarray]) -> None:
+    def load_state_dict(self, st: dict[str, Any], arrays: dict[str, np.ndarray]) -> None:
+        """Restore :meth:`state_dict` into a freshly built network of the same config."""
         if st.get("engine") != self.engine:
             raise ValueError("engine: the checkpoint was written by another engine")
         for key, cur in self.state.items():

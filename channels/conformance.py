@@ -18,7 +18,6 @@ from channels.encoding import ItemSizes
 from channels.models import ChannelModel, build_channel
 from channels.network import PHASES, Network
 from channels.packets import DATA, Packet
-from channels.state import load_network_state, network_state
 
 __all__ = ["check_channel"]
 
@@ -44,7 +43,7 @@ def _network(cfg: ChannelConfig, n: int, slots: int, seed: int, start: int = 0) 
 
 
 def _outcome(net: Network) -> tuple[Any, ...]:
-    state, _ = network_state(net)
+    state, _ = net.state_dict()
     return (
         net.deliveries.array().tolist(),
         net.aoi.array().tolist(),
@@ -113,9 +112,9 @@ def check_channel(
     half = slots // 2
     first = _network(cfg, n_agents, slots, seed)
     first.run_slots(half)
-    state, arrays = network_state(first)
+    state, arrays = first.state_dict()
     resumed = _network(cfg, n_agents, slots, seed, start=half)
-    load_network_state(resumed, json.loads(json.dumps(state)), arrays)
+    resumed.load_state_dict(json.loads(json.dumps(state)), arrays)
     resumed.run_slots(slots)
     if _outcome(resumed) != _outcome(whole):
         _fail("a state taken mid-run and loaded into a fresh network did not continue exactly")

@@ -47,6 +47,17 @@ class NetworkEngine(Protocol):
         """Fraction of steps whose global tuple is complete at each agent."""
         ...
 
+    def state_dict(
+        self, log_from: tuple[int, int] = (0, 0)
+    ) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+        """The whole state between two steps: JSON-ready data and a table of arrays, with
+        the log rows from ``log_from`` (AoI, deliveries) on; ``log_rows`` the full lengths."""
+        ...
+
+    def load_state_dict(self, st: dict[str, Any], arrays: dict[str, np.ndarray]) -> None:
+        """Restore :meth:`state_dict` into a freshly built network of the same config."""
+        ...
+
 
 def choose_engine(
     cfg: NetworkConfig, sizes: list[ItemSizes], end_slot: int, replay_capacity: int

@@ -382,6 +382,21 @@ class Network:
             self.env.run(until=PHASES * end_slot)
             self.flush(end_slot)
 
+    def state_dict(
+        self, log_from: tuple[int, int] = (0, 0)
+    ) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+        """Everything needed to continue bit-identically, between two steps (see
+        ``channels.state.network_state``; ``log_from``: log rows already saved)."""
+        from channels.state import network_state
+
+        return network_state(self, log_from)
+
+    def load_state_dict(self, st: dict[str, Any], arrays: dict[str, np.ndarray]) -> None:
+        """Restore :meth:`state_dict` into a freshly built network of the same config."""
+        from channels.state import load_network_state
+
+        load_network_state(self, st, arrays)
+
     def availability(self, steps: int) -> list[float]:
         """Fraction of steps whose global tuple is complete at each agent."""
         if self.n == 1:

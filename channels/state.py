@@ -1,4 +1,5 @@
-"""Checkpointing the network: its whole state as JSON-ready data plus a table of arrays.
+"""Checkpointing the SimPy network: its whole state as JSON-ready data plus a table of arrays
+(``Network.state_dict`` / ``load_state_dict``; the compiled engine has its own).
 
 Taken between steps (after the TRAIN phase flushed every slot of the step), so nothing is
 in the air except deliveries held back by a propagation delay. Policy snapshots that
@@ -112,8 +113,6 @@ def network_state(
     can pass ``log_from`` (AoI rows, delivery rows already saved) and get only the rows
     after those; ``st["log_rows"]`` holds the full lengths.
     """
-    if net.engine == "compiled":
-        return net.to_state(log_from)  # type: ignore[attr-defined]
     if net.pending:
         raise RuntimeError("network_state: transmissions still unresolved; flush first")
     pay = _Payloads()
@@ -141,9 +140,6 @@ def network_state(
 
 def load_network_state(net: Network, st: dict[str, Any], arrays: dict[str, np.ndarray]) -> None:
     """Restore a state from ``network_state`` into a freshly built network of the same config."""
-    if net.engine == "compiled":
-        net.load_state(st, arrays)  # type: ignore[attr-defined]
-        return
     for node, ns in zip(net.nodes, st["nodes"], strict=True):
         load_node_state(node, ns, arrays)
     net.next_access[:] = st["next_access"]

@@ -377,8 +377,6 @@ def load_checkpoint(sc: Scenario, path: Path) -> Lockstep:
 def _load_generation(sc: Scenario, path: Path) -> Lockstep:
     import json
 
-    from channels.state import load_network_state
-
     blob = read_checkpoint(path)
     try:
         meta = json.loads(blob["meta"])
@@ -394,7 +392,7 @@ def _load_generation(sc: Scenario, path: Path) -> Lockstep:
         arrays.update(logs)
     # else a checkpoint of an earlier version, whose arrays hold the whole logs; the next
     # checkpoint then writes them all as its first part
-    load_network_state(ls.net, meta["network"], arrays)
+    ls.net.load_state_dict(meta["network"], arrays)
     store: dict[str, np.ndarray] = {}
     for name in STORE_FIELDS:
         if f"store/{name}" in tensors:

@@ -115,9 +115,7 @@ def save_log_part(
     The part goes first: a crash before the checkpoint is rewritten leaves the previous
     checkpoint, which lists only the parts before this one (this one is overwritten next).
     """
-    from channels.state import network_state
-
-    state, arrays = network_state(net, parts.saved)
+    state, arrays = net.state_dict(parts.saved)
     name = f"{path.stem}.log-{len(parts.files):05d}.npz"
     part = _npz_bytes(aoi_rows=arrays.pop("aoi_rows"), delivery_rows=arrays.pop("delivery_rows"))
     atomic_write_bytes(path.with_name(name), seal(part), durable=True)
@@ -187,8 +185,6 @@ def load_traffic_checkpoint(sc: Scenario, path: Path) -> tuple[NetworkEngine, in
 def _load_traffic_generation(
     sc: Scenario, path: Path
 ) -> tuple[NetworkEngine, int, float, LogParts]:
-    from channels.state import load_network_state
-
     arrays = read_npz(path)
     try:
         meta = json.loads(str(arrays.pop("__meta__")))
@@ -208,7 +204,7 @@ def _load_traffic_generation(
             f"the checkpoint in {path.parent} was written by the {saved} engine, this run "
             f"would use the {net.engine} engine (set network.engine: {saved})",
         )
-    load_network_state(net, state, arrays)
+    net.load_state_dict(state, arrays)
     return net, steps, float(meta["wall_s"]), parts
 
 
