@@ -9,15 +9,17 @@ shared a snapshot share it again after loading.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from channels.aoi import ReplayWindow
 from channels.intervals import IntervalSet
-from channels.network import Network
 from channels.node import Node
 from channels.packets import Packet
+
+if TYPE_CHECKING:  # the network calls this module; importing it back would be a circle
+    from channels.network import Network
 
 
 class _Payloads:

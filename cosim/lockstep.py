@@ -34,16 +34,16 @@ from cosim import checkpoints, rundir, stopping
 from cosim.checkpoints import damaged, read_sealed
 from cosim.configload import ConfigError, section_errors
 from cosim.divergence import Diverged, RunDiverged, check_actions, check_metrics
-from cosim.logfiles import spool_logs, write_logs
+from cosim.logfiles import spool_logs
 from cosim.netrun import (
     LogParts,
     RunResult,
     load_log_parts,
-    network_summary,
     save_log_part,
     seeds,
+    write_run_outputs,
 )
-from cosim.outputs import atomic_write_bytes, write_json, write_parquet, write_text
+from cosim.outputs import atomic_write_bytes, write_parquet
 from cosim.progress import Progress
 from cosim.rundir import RunDir
 from cosim.scenario import Scenario, dump_scenario
@@ -469,15 +469,13 @@ def run_learning(
     }
     if diverged is not None:
         res.extra["diverged"] = diverged.as_dict()
-    out.mkdir(parents=True, exist_ok=True)
-    write_text(files.config, dump_scenario(sc))
-    aoi = write_logs(res.network, out, res.steps)
-    write_parquet(files.epochs, epochs)
-    if diverged is None:
-        save_learners(ls, files.learners)
-    summary = network_summary(sc, res, aoi)
-    write_json(files.summary, summary)
-    checkpoints.tidy_finished(out)  # the outputs and learners.pt replace the checkpoint
+
+    def learning_outputs(files: RunDir) -> None:
+        write_parquet(files.epochs, epochs)
+        if diverged is None:
+            save_learners(ls, files.learners)
+
+    summary = write_run_outputs(sc, res, out, learning_outputs)
     if diverged is not None:
         raise RunDiverged(diverged, out, len(epochs))
     return summary

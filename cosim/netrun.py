@@ -6,6 +6,7 @@ import io
 import json
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -301,16 +302,25 @@ def network_summary(
     }
 
 
-def write_network_outputs(sc: Scenario, res: RunResult, out: Path) -> dict[str, Any]:
-    """config.yaml, deliveries.parquet, aoi.parquet; summary.json last (the completion mark).
+def write_run_outputs(
+    sc: Scenario,
+    res: RunResult,
+    out: Path,
+    more: Callable[[RunDir], None] | None = None,
+) -> dict[str, Any]:
+    """The one output writer of every run: config.yaml, deliveries.parquet, aoi.parquet,
+    then what ``more`` writes (a learning run's epochs and learners), summary.json last
+    (the completion mark).
 
-    A checkpoint left by the run is removed afterwards: it would only duplicate the logs.
+    The checkpoint the run kept is removed afterwards: the outputs replace it.
     """
     out.mkdir(parents=True, exist_ok=True)
     files = RunDir(out)
     write_text(files.config, dump_scenario(sc))
     aoi = write_logs(res.network, out, res.steps)
+    if more is not None:
+        more(files)
     summary = network_summary(sc, res, aoi)
     write_json(files.summary, summary)
-    checkpoints.tidy_finished(out)  # the checkpoint would only duplicate the logs
+    checkpoints.tidy_finished(out)
     return summary

@@ -20,8 +20,8 @@ def run_to_dir(
         from cosim.lockstep import run_learning
 
         return run_learning(sc, out, resume=resume, progress=progress)
-    from cosim.netrun import run_traffic, write_network_outputs
+    from cosim.netrun import run_traffic, write_run_outputs
 
     checkpoint = RunDir(out).checkpoint(learning=False)
     res = run_traffic(sc, progress=progress, checkpoint=checkpoint, resume=resume)
-    return write_network_outputs(sc, res, out)
+    return write_run_outputs(sc, res, out)

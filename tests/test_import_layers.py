@@ -46,8 +46,12 @@ def test_layers_import_one_way(code: str, never: set[str]) -> None:
 
 def _static_imports(path: Path, package: str) -> set[str]:
     """Every ``cosim``/``channels``/``learners`` module ``path`` imports, at any depth of
-    the file (function-level imports included: a circle through them is still a circle)."""
+    the file (function-level imports included: a circle through them is still a circle;
+    imports under ``if TYPE_CHECKING:`` left out, they never run)."""
     tree = ast.parse(path.read_text())
+    for block in ast.walk(tree):  # imports for type checkers only never run: not a circle
+        if isinstance(block, ast.If) and "TYPE_CHECKING" in ast.unparse(block.test):
+            block.body = []
     mods: set[str] = set()
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
