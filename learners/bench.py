@@ -4,15 +4,16 @@ Both sides do one env step's worth of training for the paper's configuration (2 
 local observations of 6, actions of 2, critic GELU 1024-64, actor GELU 64-8, batch 128,
 3DPG: critic step on the replay sample with the target joint actor, actor step through
 the updated critic with the other agents' actions recomputed from local copies, Polyak over
-everything). The baseline is written the way MADDPG code usually is: one ``nn.Module``
-per network, one ``torch.optim.Adam`` per network, autograd, a Python loop over agents.
+everything). The baseline is written the way MADDPG code usually is: one parameter
+tensor per network, one ``torch.optim.Adam`` per network, autograd, a Python loop over
+agents: :class:`learners.reference.PlainLoop`, built on the same reference update that the
+gradient tests check the learners against.
 
 Run: ``python -m learners.bench`` (prints a JSON line).
 """
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 import json
 import statistics
@@ -21,116 +22,11 @@ from typing import Any
 
 import numpy as np
 import torch
-import torch.nn.functional as F
-from torch import nn
 
-from .config import OptimizerConfig
-from .schedules import actor_lr, critic_lr
+from .reference import PlainLoop
 from .three_dpg import ThreeDpgConfig
 
-__all__ = ["PlainAgents", "bf16_hardware", "cpu_model", "train_bench"]
-
-
-_MODULES = {"gelu": nn.GELU, "relu": nn.ReLU, "tanh": nn.Tanh}
-
-
-def _mlp(
-    n_in: int, hidden: tuple[int, ...], n_out: int, out: nn.Module | None, act: str = "gelu"
-) -> nn.Sequential:
-    layers: list[nn.Module] = []
-    for h in hidden:
-        layers += [nn.Linear(n_in, h), _MODULES[act]()]
-        n_in = h
-    layers.append(nn.Linear(n_in, n_out))
-    if out is not None:
-        layers.append(out)
-    return nn.Sequential(*layers)
-
-
-class PlainAgents:
-    """The reference implementation: per-agent modules and optimisers, autograd, a loop."""
-
-    def __init__(self, cfg: ThreeDpgConfig, n_agents: int, obs: int, act: int, seed: int) -> None:
-        torch.manual_seed(seed)
-        self.cfg, self.d, self.obs, self.act = cfg, n_agents, obs, act
-        self.rng = np.random.default_rng(seed)
-        s_dim, a_dim = n_agents * obs, n_agents * act
-        self.agents: list[dict[str, Any]] = []
-        for i in range(n_agents):
-            actors = [_mlp(obs, cfg.actor.hidden, act, nn.Tanh()) for _ in range(n_agents)]
-            critic = _mlp(s_dim + a_dim, cfg.critic.hidden, 1, None, cfg.critic.activation)
-            oc: OptimizerConfig = cfg.optimizer
-            self.agents.append(
-                {
-                    "actors": actors,
-                    "target_actors": copy.deepcopy(actors),
-                    "critic": critic,
-                    "target_critic": copy.deepcopy(critic),
-                    "actor_opt": torch.optim.Adam(
-                        actors[i].parameters(), lr=oc.actor_lr, eps=oc.eps
-                    ),
-                    "critic_opt": torch.optim.Adam(
-                        critic.parameters(), lr=oc.critic_lr, eps=oc.eps
-                    ),
-                    "n": 0,
-                    "s": np.zeros((0, s_dim), np.float32),
-                    "a": np.zeros((0, a_dim), np.float32),
-                    "r": np.zeros((0,), np.float32),
-                    "s2": np.zeros((0, s_dim), np.float32),
-                }
-            )
-
-    def fill(self, rows: int) -> None:
-        """Random replay contents (the step's cost does not depend on them)."""
-        s_dim, a_dim = self.d * self.obs, self.d * self.act
-        for ag in self.agents:
-            ag["s"] = self.rng.normal(size=(rows, s_dim)).astype(np.float32)
-            ag["a"] = self.rng.uniform(-1, 1, size=(rows, a_dim)).astype(np.float32)
-            ag["r"] = self.rng.normal(size=rows).astype(np.float32)
-            ag["s2"] = self.rng.normal(size=(rows, s_dim)).astype(np.float32)
-
-    def _joint(self, actors: list[nn.Module], s: torch.Tensor) -> torch.Tensor:
-        o = self.obs
-        return torch.cat([net(s[:, j * o : (j + 1) * o]) for j, net in enumerate(actors)], dim=1)
-
-    def train_step(self) -> None:
-        cfg = self.cfg
-        for i, ag in enumerate(self.agents):
-            idx = self.rng.choice(ag["s"].shape[0], cfg.batch_size, replace=False)
-            s, a = torch.from_numpy(ag["s"][idx]), torch.from_numpy(ag["a"][idx])
-            r, s2 = torch.from_numpy(ag["r"][idx]), torch.from_numpy(ag["s2"][idx])
-            for g in ag["critic_opt"].param_groups:
-                g["lr"] = critic_lr(cfg.optimizer, ag["n"])
-            for g in ag["actor_opt"].param_groups:
-                g["lr"] = actor_lr(cfg.optimizer, ag["n"])
-            with torch.no_grad():
-                a2 = self._joint(ag["target_actors"], s2)
-                y = r + cfg.gamma * ag["target_critic"](torch.cat([s2, a2], 1)).squeeze(1)
-            q = ag["critic"](torch.cat([s, a], 1)).squeeze(1)
-            loss = F.mse_loss(q, y)
-            ag["critic_opt"].zero_grad()
-            loss.backward()
-            ag["critic_opt"].step()
-            ja = torch.cat(
-                [
-                    net(s[:, j * self.obs : (j + 1) * self.obs])
-                    if j == i
-                    else net(s[:, j * self.obs : (j + 1) * self.obs]).detach()
-                    for j, net in enumerate(ag["actors"])
-                ],
-                dim=1,
-            )
-            actor_loss = -ag["critic"](torch.cat([s, ja], 1)).mean()
-            ag["actor_opt"].zero_grad()
-            actor_loss.backward()
-            ag["actor_opt"].step()
-            with torch.no_grad():
-                pairs = [(ag["critic"], ag["target_critic"])]
-                pairs += list(zip(ag["actors"], ag["target_actors"], strict=True))
-                for net, tgt in pairs:
-                    for p, tp in zip(net.parameters(), tgt.parameters(), strict=True):
-                        tp.lerp_(p, cfg.tau)
-            ag["n"] += 1
+__all__ = ["bf16_hardware", "cpu_model", "train_bench"]
 
 
 def _time_chunk(fn: Any, n: int) -> float:
@@ -216,9 +112,7 @@ def train_bench(
             rng.normal(size=replay_rows),
             rng.normal(size=(replay_rows, s_dim)),
         )
-    plain = PlainAgents(cfg, n_agents, obs_dim, act_dim, seed) if baseline else None
-    if plain is not None:
-        plain.fill(replay_rows)
+    plain = PlainLoop(ours, seed) if baseline else None  # same start, same replay
     ops, act_ops = ours.matmul_ops(), ours.activation_ops()
 
     def floor() -> None:

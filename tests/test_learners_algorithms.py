@@ -3,8 +3,8 @@
 The replay of each agent holds exactly one minibatch, so the sampled set is known (the
 order does not matter for means). After one ``train_step`` the optimisers' gradient buffers
 hold the critic gradient (from the pre-step parameters) and the actor gradient (through the
-updated critic, as in the authors' code); both are compared with autograd on a plain,
-per-agent reimplementation written here from the paper's formulas.
+updated critic, as in the authors' code); both are compared with autograd on the plain,
+per-agent reference update of ``learners.reference``, written from the paper's formulas.
 """
 
 from __future__ import annotations
@@ -12,7 +12,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-import torch.nn.functional as F
 
 from learners import (
     ActorCriticLearners,
@@ -23,6 +22,7 @@ from learners import (
     ThreeDpgConfig,
     build_learners,
 )
+from learners.reference import PlainLoop, ReferenceUpdate
 
 B = 8
 
@@ -62,106 +62,6 @@ def make(
     return learners
 
 
-def mlp(layout: object, row: torch.Tensor, x: torch.Tensor, out_act: str | None) -> torch.Tensor:
-    """x @ W + b per layer, GELU between layers; differentiable in ``row``."""
-    layers = layout.layers(row.unsqueeze(0))  # type: ignore[attr-defined]
-    h = x
-    for k, (w, b) in enumerate(layers):
-        h = h @ w[0] + b[0, 0]
-        if k < len(layers) - 1:
-            h = F.gelu(h)
-        elif out_act == "tanh":
-            h = torch.tanh(h)
-    return h
-
-
-class Reference:
-    """The paper's per-agent updates, written out with autograd for agent ``i``."""
-
-    def __init__(self, ln: ActorCriticLearners, kind: str) -> None:
-        self.ln, self.kind = ln, kind
-
-    def local(self, s: torch.Tensor, j: int) -> torch.Tensor:
-        ln = self.ln
-        x = s[:, ln.obs_offsets[j] : ln.obs_offsets[j] + ln.obs_dims[j]]
-        return F.pad(x, (0, ln.max_obs - ln.obs_dims[j]))
-
-    def tower(self, row: torch.Tensor, s: torch.Tensor, j: int) -> torch.Tensor:
-        return mlp(self.ln.actor_layout, row, self.local(s, j), "tanh")[:, : self.ln.act_dims[j]]
-
-    def q(self, row: torch.Tensor, s: torch.Tensor, a: torch.Tensor, i: int) -> torch.Tensor:
-        ln = self.ln
-        if self.kind == "ddpg":
-            x = torch.cat([self.local(s, i)[:, : ln.obs_dims[i]], a], 1)
-        else:
-            x = torch.cat([s[:, list(ln.critic_state_cols)], a], 1)
-        x = F.pad(x, (0, ln.critic_layout.sizes[0] - x.shape[1]))
-        return mlp(ln.critic_layout, row, x, None)[:, 0]
-
-    def batch(self, i: int) -> tuple[torch.Tensor, ...]:
-        ln = self.ln
-        rows = ln.replay.data[i, : ln.replay.size[i]]
-        sd, ad = ln.state_dim, ln.action_dim
-        s2 = rows[:, sd + ad + 1 : 2 * sd + ad + 1]
-        return rows[:, :sd], rows[:, sd : sd + ad], rows[:, sd + ad], s2
-
-    def bootstrap(self, i: int) -> torch.Tensor:
-        """1 where the stored tuple continues its episode, 0 where it was terminal."""
-        ln = self.ln
-        return ln.replay.data[i, : ln.replay.size[i], ln.bootstrap_column]
-
-    def own_action(self, a: torch.Tensor, i: int) -> torch.Tensor:
-        o = self.ln.act_offsets[i]
-        return a[:, o : o + self.ln.act_dims[i]]
-
-    def critic_grad(self, actors: torch.Tensor, critics: torch.Tensor, i: int) -> torch.Tensor:
-        """d/d theta of mean (Q(s,a) - r - gamma Q'(s', pi'(s')))^2, pre-step parameters."""
-        ln = self.ln
-        s, a, r, s2 = self.batch(i)
-        with torch.no_grad():
-            if self.kind == "ddpg":
-                a2 = self.tower(actors[1, i, i], s2, i)
-            else:  # own target tower and target copies of the others
-                a2 = torch.cat([self.tower(actors[1, i, j], s2, j) for j in range(ln.n_agents)], 1)
-            y = r + ln.cfg.gamma * self.bootstrap(i) * self.q(critics[1, i], s2, a2, i)
-        theta = critics[0, i].clone().requires_grad_()
-        a_in = self.own_action(a, i) if self.kind == "ddpg" else a
-        loss = ((self.q(theta, s, a_in, i) - y) ** 2).mean()
-        return torch.autograd.grad(loss, theta)[0]
-
-    def actor_grad(
-        self,
-        actors: torch.Tensor,
-        critic_row: torch.Tensor,
-        i: int,
-        copies: dict[int, torch.Tensor] | None = None,
-    ) -> torch.Tensor:
-        """d/d phi^i of -mean Q(s, joint action) with the kind's joint action."""
-        ln = self.ln
-        s, a, _, _ = self.batch(i)
-        phi = actors[0, i, i].clone().requires_grad_()
-        own = self.tower(phi, s, i)
-        if self.kind == "ddpg":
-            joint = own
-        else:
-            parts = []
-            for j in range(ln.n_agents):
-                if j == i:
-                    parts.append(own)
-                elif self.kind == "3dpg":
-                    row = actors[0, i, j] if copies is None else copies[j]
-                    parts.append(self.tower(row, s, j).detach())
-                else:  # maddpg: the other agents' actions from the replay sample
-                    parts.append(self.own_action(a, j))
-            joint = torch.cat(parts, 1)
-        loss = -self.q(critic_row, s, joint, i).mean()
-        c = ln.cfg.actor_preact_reg
-        if c > 0:  # c * mean of the squared pre-tanh outputs over the batch and own actions
-            pre = mlp(ln.actor_layout, phi, self.local(s, i), None)[:, : ln.act_dims[i]]
-            loss = loss + c * pre.square().mean()
-        return torch.autograd.grad(loss, phi)[0]
-
-
 KINDS = {"3dpg": ThreeDpgConfig, "maddpg": MaddpgConfig, "ddpg": DdpgConfig}
 
 
@@ -169,7 +69,7 @@ KINDS = {"3dpg": ThreeDpgConfig, "maddpg": MaddpgConfig, "ddpg": DdpgConfig}
 @pytest.mark.parametrize(("obs", "act"), [([3, 3], [2, 2]), ([2, 4, 3], [1, 2, 2])])
 def test_gradients_match_the_plain_reference(kind: str, obs: list[int], act: list[int]) -> None:
     ln = make(KINDS[kind], obs, act)
-    ref = Reference(ln, kind)
+    ref = ReferenceUpdate(ln, kind)
     actors, critics = ln.actors.clone(), ln.critics.clone()
     ln.train_step()
     for i in range(ln.n_agents):
@@ -190,7 +90,7 @@ def test_actor_preact_penalty_gradient_matches_the_reference(kind: str) -> None:
     ln = make(KINDS[kind], obs, act, actor_preact_reg=0.3)
     with torch.no_grad():
         ln.actors[:, :, :, -ln.actor_layout.sizes[-1] :] += 2.0
-    ref = Reference(ln, kind)
+    ref = ReferenceUpdate(ln, kind)
     actors = ln.actors.clone()
     ln.train_step()
     plain = make(KINDS[kind], obs, act)
@@ -207,7 +107,7 @@ def test_actor_preact_penalty_gradient_matches_the_reference(kind: str) -> None:
 def test_critic_state_columns_select_what_the_critic_sees(kind: str) -> None:
     ln = make(KINDS[kind], [3, 3], [2, 2], seed=7, critic_state_columns=(0, 2, 3, 5))
     assert ln.critic_layout.sizes[0] == 4 + 4
-    ref = Reference(ln, kind)
+    ref = ReferenceUpdate(ln, kind)
     actors, critics = ln.actors.clone(), ln.critics.clone()
     ln.train_step()
     for i in range(2):
@@ -221,7 +121,7 @@ def test_critic_state_columns_select_what_the_critic_sees(kind: str) -> None:
 
 def test_a_single_agent_3dpg_is_ddpg_with_its_own_state() -> None:
     ln = make(ThreeDpgConfig, [4], [2], seed=8)
-    ref = Reference(ln, "3dpg")
+    ref = ReferenceUpdate(ln, "3dpg")
     actors, critics = ln.actors.clone(), ln.critics.clone()
     ln.train_step()
     assert torch.allclose(
@@ -237,7 +137,7 @@ def test_3dpg_and_maddpg_actor_gradients_differ_and_each_matches_its_reference()
     grads = {}
     for kind in ("3dpg", "maddpg"):
         ln = make(KINDS[kind], [3, 3], [2, 2], seed=4)
-        ref = Reference(ln, kind)
+        ref = ReferenceUpdate(ln, kind)
         actors = ln.actors.clone()
         ln.train_step()
         grads[kind] = ln.actor_opt.grad.clone()
@@ -246,7 +146,7 @@ def test_3dpg_and_maddpg_actor_gradients_differ_and_each_matches_its_reference()
                 grads[kind][i], ref.actor_grad(actors, ln.critics[0, i], i), rtol=1e-4, atol=1e-6
             )
         # the other rule's reference does not fit
-        other = Reference(ln, "maddpg" if kind == "3dpg" else "3dpg")
+        other = ReferenceUpdate(ln, "maddpg" if kind == "3dpg" else "3dpg")
         assert not torch.allclose(
             grads[kind][0], other.actor_grad(actors, ln.critics[0, 0], 0), rtol=1e-3, atol=1e-6
         )
@@ -255,7 +155,7 @@ def test_3dpg_and_maddpg_actor_gradients_differ_and_each_matches_its_reference()
 
 def test_3dpg_actor_step_uses_the_local_copy_not_the_true_peer_policy() -> None:
     ln = make(ThreeDpgConfig, [3, 3], [2, 2], seed=1)
-    ref = Reference(ln, "3dpg")
+    ref = ReferenceUpdate(ln, "3dpg")
     rng = np.random.default_rng(5)
     new = rng.normal(scale=0.5, size=ln.n_policy_params(1)).astype(np.float32)
     ln.set_peer_policy(0, 1, new)
@@ -292,7 +192,7 @@ def test_critic_target_uses_the_target_networks() -> None:
     gen = torch.Generator().manual_seed(0)
     ln.actors[1] += 0.3 * torch.randn(ln.actors[1].shape, generator=gen)
     ln.critics[1] += 0.3 * torch.randn(ln.critics[1].shape, generator=gen)
-    ref = Reference(ln, "3dpg")
+    ref = ReferenceUpdate(ln, "3dpg")
     actors, critics = ln.actors.clone(), ln.critics.clone()
     ln.train_step()
     with_targets = ref.critic_grad(actors, critics, 0)
@@ -372,3 +272,20 @@ def test_metrics_are_namespaced_per_agent_and_use_the_paper_schedule() -> None:
         assert f"values/q/{i}" in m
     m = ln.train_step()
     assert m["lr/actor/0"] == pytest.approx(c / (1 / 1000 + 1))
+
+
+@pytest.mark.parametrize("kind", list(KINDS))
+def test_the_plain_loop_takes_the_same_steps_as_the_learners(kind: str) -> None:
+    """The benchmark's baseline is a faithful per-agent loop: from the same parameters and
+    the same minibatch (the whole replay), Adam, the schedules and Polyak included, its
+    parameters after three steps are the batched learners' parameters."""
+    ln = make(KINDS[kind], [3, 3], [2, 2], seed=9)
+    plain = PlainLoop(ln, seed=0)
+    for _ in range(3):
+        ln.train_step()
+        plain.train_step()
+    assert torch.allclose(plain.critics, ln.critics, atol=1e-5)
+    assert torch.allclose(plain.actors, ln.actors, atol=1e-5)
+    start = make(KINDS[kind], [3, 3], [2, 2], seed=9)
+    assert not torch.allclose(plain.critics[0], start.critics[0])
+    assert not torch.allclose(plain.actors[0], start.actors[0])
