@@ -20,6 +20,7 @@ from channels.config import (
     ScheduleConfig,
     ShareScheduleConfig,
     TopologyConfig,
+    topology,
 )
 from channels.encoding import ItemSizes
 from channels.intervals import IntervalSet
@@ -57,4 +58,5 @@ __all__ = [
     "ScheduleConfig",
     "ShareScheduleConfig",
     "TopologyConfig",
+    "topology",
 ]

@@ -389,11 +389,11 @@ def warm_up(notify: Callable[[str], None] | None = None) -> None:
         BernoulliChannelConfig,
         EncodingConfig,
         RoutingConfig,
-        TopologyConfig,
+        topology,
     )
 
     cfg = NetworkConfig(
-        topology=TopologyConfig(kind="line", n_agents=3),
+        topology=topology("line", n_agents=3),
         channel=BernoulliChannelConfig(p=0.5, bits_per_slot=2000),
         routing=RoutingConfig(kind="flooding"),
     )

@@ -7,6 +7,7 @@ rules raise ``ValueError("<field>: <problem>")`` from ``__post_init__``.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import ClassVar
 
@@ -19,39 +20,211 @@ def _doc(text: str, **bounds: object) -> dict[str, object]:
 
 @dataclass(frozen=True)
 class TopologyConfig:
-    """Who hears whom: an undirected graph over agents 0..n_agents-1."""
+    """Who hears whom: an undirected graph over agents 0..n_agents-1; ``kind`` picks the
+    subclass, which holds the graph rule and its own fields.
 
-    kind: str = field(
-        default="full",
-        metadata=_doc(
-            "graph family", choices=("full", "line", "ring", "star", "grid", "geometric", "edges")
-        ),
-    )
+    A new graph family is one subclass with a ``KIND`` and :meth:`edge_pairs`.
+    """
+
+    KIND: ClassVar[str] = ""
+    DEFAULT_KIND: ClassVar[str] = "full"
+    CONNECTED_BY_RULE: ClassVar[bool] = False
+    """Connected by construction: validating it needs no graph (cheap for any n)."""
+    registry: ClassVar[dict[str, type[TopologyConfig]]] = {}
+
     n_agents: int = field(default=2, metadata=_doc("number of agents D", ge=1))
-    rows: int | None = field(default=None, metadata=_doc("grid rows (grid only; default: square)"))
-    cols: int | None = field(default=None, metadata=_doc("grid columns (grid only)"))
-    radius: float = field(
-        default=0.35, metadata=_doc("link radius in the unit square (geometric only)", gt=0.0)
-    )
-    placement_seed: int = field(
-        default=0, metadata=_doc("seed of the random node placement (geometric only)", ge=0)
-    )
-    edges: tuple[tuple[int, int], ...] = field(
-        default=(), metadata=_doc("explicit undirected edges (edges only)")
-    )
     allow_disconnected: bool = field(
         default=False, metadata=_doc("accept a graph in which some agents cannot reach others")
     )
 
+    def __init_subclass__(cls, **kwargs: object) -> None:
+        super().__init_subclass__(**kwargs)
+        kind = cls.__dict__.get("KIND")  # a subclass without its own KIND is not a kind
+        if kind:
+            register(TopologyConfig.registry, kind, cls)
+
+    @property
+    def kind(self) -> str:
+        return self.KIND
+
+    def edge_pairs(self) -> set[tuple[int, int]]:
+        """Undirected edges ``(u, v)`` with u < v."""
+        raise NotImplementedError(f"{type(self).__name__} has no graph rule")
+
+    def pairs_to_test(self) -> int:
+        """About how many node pairs building the graph touches (its links, by default)."""
+        return 2 * self.n_agents
+
+    def mean_degree(self) -> float:
+        """Links per agent, for the resource estimate (rule kinds answer without a graph)."""
+        n = self.n_agents
+        return 2.0 * len(self.edge_pairs()) / n if n > 1 else 0.0
+
+
+def topology(kind: str = TopologyConfig.DEFAULT_KIND, **fields: object) -> TopologyConfig:
+    """The topology config of ``kind`` (e.g. ``topology("ring", n_agents=6)``)."""
+    cls = TopologyConfig.registry.get(kind)
+    if cls is None:
+        raise ValueError(f"kind: unknown topology {kind!r}")
+    return cls(**fields)  # type: ignore[arg-type]
+
+
+@dataclass(frozen=True)
+class FullTopology(TopologyConfig):
+    """Everyone hears everyone (the paper's two agents)."""
+
+    KIND: ClassVar[str] = "full"
+    CONNECTED_BY_RULE: ClassVar[bool] = True
+
+    def edge_pairs(self) -> set[tuple[int, int]]:
+        n = self.n_agents
+        return {(u, v) for u in range(n) for v in range(u + 1, n)}
+
+    def pairs_to_test(self) -> int:
+        return self.n_agents * (self.n_agents - 1) // 2
+
+    def mean_degree(self) -> float:
+        return float(self.n_agents - 1)
+
+
+@dataclass(frozen=True)
+class LineTopology(TopologyConfig):
+    """A path 0 - 1 - ... - (D-1)."""
+
+    KIND: ClassVar[str] = "line"
+    CONNECTED_BY_RULE: ClassVar[bool] = True
+
+    def edge_pairs(self) -> set[tuple[int, int]]:
+        return {(u, u + 1) for u in range(self.n_agents - 1)}
+
+    def mean_degree(self) -> float:
+        n = self.n_agents
+        return 2.0 * (n - 1) / n if n > 1 else 0.0
+
+
+@dataclass(frozen=True)
+class RingTopology(TopologyConfig):
+    """A line closed into a cycle."""
+
+    KIND: ClassVar[str] = "ring"
+    CONNECTED_BY_RULE: ClassVar[bool] = True
+
+    def edge_pairs(self) -> set[tuple[int, int]]:
+        n = self.n_agents
+        edges = {(u, u + 1) for u in range(n - 1)}
+        if n > 2:
+            edges.add((0, n - 1))
+        return edges
+
+    def mean_degree(self) -> float:
+        n = self.n_agents
+        return 0.0 if n < 2 else 2.0 if n > 2 else 1.0
+
+
+@dataclass(frozen=True)
+class StarTopology(TopologyConfig):
+    """Agent 0 at the centre, linked to every other agent."""
+
+    KIND: ClassVar[str] = "star"
+    CONNECTED_BY_RULE: ClassVar[bool] = True
+
+    def edge_pairs(self) -> set[tuple[int, int]]:
+        return {(0, v) for v in range(1, self.n_agents)}
+
+    def mean_degree(self) -> float:
+        n = self.n_agents
+        return 2.0 * (n - 1) / n if n > 1 else 0.0
+
+
+@dataclass(frozen=True)
+class GridTopology(TopologyConfig):
+    """A rows x cols lattice, agent r * cols + c at row r, column c (4-neighbourhood)."""
+
+    KIND: ClassVar[str] = "grid"
+    CONNECTED_BY_RULE: ClassVar[bool] = True
+    rows: int | None = field(default=None, metadata=_doc("grid rows (default: square)"))
+    cols: int | None = field(default=None, metadata=_doc("grid columns"))
+
     def __post_init__(self) -> None:
-        if self.kind == "grid":
-            rows, cols = self.rows, self.cols
-            if rows is not None and rows < 1:
-                raise ValueError("rows: must be >= 1")
-            if cols is not None and cols < 1:
-                raise ValueError("cols: must be >= 1")
-            if rows is not None and cols is not None and rows * cols != self.n_agents:
-                raise ValueError(f"rows: rows*cols = {rows * cols} != n_agents = {self.n_agents}")
+        rows, cols = self.rows, self.cols
+        if rows is not None and rows < 1:
+            raise ValueError("rows: must be >= 1")
+        if cols is not None and cols < 1:
+            raise ValueError("cols: must be >= 1")
+        if rows is not None and cols is not None and rows * cols != self.n_agents:
+            raise ValueError(f"rows: rows*cols = {rows * cols} != n_agents = {self.n_agents}")
+        self.shape()  # the agents must fill the grid
+
+    def shape(self) -> tuple[int, int]:
+        """(rows, cols): as given, or completed from n_agents, or the square."""
+        n, rows, cols = self.n_agents, self.rows, self.cols
+        if rows is not None and cols is not None:
+            return rows, cols
+        if rows is not None:
+            if n % rows:
+                raise ValueError(f"rows: {n} agents do not fill {rows} rows")
+            return rows, n // rows
+        if cols is not None:
+            if n % cols:
+                raise ValueError(f"cols: {n} agents do not fill {cols} columns")
+            return n // cols, cols
+        side = math.isqrt(n)
+        if side * side != n:
+            raise ValueError(f"rows: {n} agents are not a square grid; give rows and cols")
+        return side, side
+
+    def edge_pairs(self) -> set[tuple[int, int]]:
+        rows, cols = self.shape()
+        edges: set[tuple[int, int]] = set()
+        for r in range(rows):
+            for c in range(cols):
+                u = r * cols + c
+                if c + 1 < cols:
+                    edges.add((u, u + 1))
+                if r + 1 < rows:
+                    edges.add((u, u + cols))
+        return edges
+
+    def mean_degree(self) -> float:
+        rows, cols = self.shape()
+        return 2.0 * (rows * (cols - 1) + cols * (rows - 1)) / self.n_agents
+
+
+@dataclass(frozen=True)
+class GeometricTopology(TopologyConfig):
+    """Agents placed uniformly at random in the unit square, linked within ``radius``."""
+
+    KIND: ClassVar[str] = "geometric"
+    radius: float = field(default=0.35, metadata=_doc("link radius in the unit square", gt=0.0))
+    placement_seed: int = field(default=0, metadata=_doc("seed of the random node placement", ge=0))
+
+    def edge_pairs(self) -> set[tuple[int, int]]:
+        import numpy as np
+
+        from channels.geometry import pairs_within
+
+        rng = np.random.default_rng(self.placement_seed)
+        return pairs_within(rng.random((self.n_agents, 2)), self.radius)
+
+    def pairs_to_test(self) -> int:  # pairs in the same or adjacent cells of side radius
+        n = self.n_agents
+        return int(n * n * min(1.0, 4.5 * self.radius * self.radius)) // 2
+
+    def mean_degree(self) -> float:  # expected neighbours within radius (edge effects aside)
+        n = self.n_agents
+        return min(float(n - 1), (n - 1) * 3.1416 * self.radius * self.radius) if n > 1 else 0.0
+
+
+@dataclass(frozen=True)
+class EdgesTopology(TopologyConfig):
+    """An explicit list of undirected edges."""
+
+    KIND: ClassVar[str] = "edges"
+    edges: tuple[tuple[int, int], ...] = field(
+        default=(), metadata=_doc("undirected edges [[u, v], ...]")
+    )
+
+    def __post_init__(self) -> None:
         for k, (u, v) in enumerate(self.edges):
             for end in (u, v):
                 if not 0 <= end < self.n_agents:
@@ -60,6 +233,15 @@ class TopologyConfig:
                     )
             if u == v:
                 raise ValueError(f"edges[{k}]: self-loop on node {u}")
+
+    def edge_pairs(self) -> set[tuple[int, int]]:
+        return {(min(u, v), max(u, v)) for u, v in self.edges}
+
+    def pairs_to_test(self) -> int:
+        return len(self.edges)
+
+    def mean_degree(self) -> float:
+        return 2.0 * len(self.edges) / self.n_agents if self.n_agents > 1 else 0.0
 
 
 @dataclass(frozen=True)
@@ -268,7 +450,7 @@ class OutageConfig:
 class NetworkConfig:
     """Everything about the network between the agents."""
 
-    topology: TopologyConfig = field(default_factory=TopologyConfig, metadata=_doc("the graph"))
+    topology: TopologyConfig = field(default_factory=FullTopology, metadata=_doc("the graph"))
     channel: ChannelConfig = field(
         default_factory=BernoulliChannelConfig, metadata=_doc("the channel model")
     )

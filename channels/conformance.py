@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 import simpy
 
-from channels.config import ChannelConfig, NetworkConfig, RoutingConfig, TopologyConfig
+from channels.config import ChannelConfig, NetworkConfig, RoutingConfig, topology
 from channels.encoding import ItemSizes
 from channels.models import ChannelModel, build_channel
 from channels.network import PHASES, Network
@@ -28,7 +28,7 @@ def _fail(what: str) -> None:
 
 def _network(cfg: ChannelConfig, n: int, slots: int, seed: int, start: int = 0) -> Network:
     net_cfg = NetworkConfig(
-        topology=TopologyConfig(kind="ring", n_agents=n),
+        topology=topology("ring", n_agents=n),
         channel=cfg,
         routing=RoutingConfig(kind="flooding"),
     )

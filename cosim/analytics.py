@@ -189,15 +189,17 @@ HOP_COLUMNS = ["label", "kind", "hops", "mean", "std", "pairs", "runs", "referen
 def pair_hops(config: dict, n_agents: int) -> np.ndarray:
     """``[D, D]`` hops between agents as a run's network carries traffic: the topology's
     shortest paths, except that the ideal channel is a central bus (every pair one hop)."""
-    from channels.config import TopologyConfig
+    from channels.config import topology
     from channels.topology import hop_distances
+    from cosim.scenario import upgrade_stored
 
     net = config.get("network") or {}
     if (net.get("channel") or {}).get("kind") == "ideal":
         return np.ones((n_agents, n_agents), dtype=np.int64) - np.eye(n_agents, dtype=np.int64)
-    topo = dict(net.get("topology") or {})
-    topo["edges"] = tuple(tuple(e) for e in topo.get("edges") or ())
-    return hop_distances(TopologyConfig(**topo))
+    topo = dict((upgrade_stored({"network": net})["network"]).get("topology") or {})
+    if "edges" in topo:
+        topo["edges"] = tuple(tuple(e) for e in topo["edges"])
+    return hop_distances(topology(**topo))
 
 
 def flooding_reference(hops: np.ndarray, config: dict) -> np.ndarray:

@@ -46,7 +46,7 @@ from cosim.netrun import (
 from cosim.outputs import atomic_write_bytes, write_parquet
 from cosim.progress import Progress
 from cosim.rundir import RunDir
-from cosim.scenario import Scenario, dump_scenario
+from cosim.scenario import Scenario, dump_scenario, same_scenario
 from cosim.stopping import Stopped
 
 STORE_FIELDS = ("s", "a", "s2", "r", "terminal")
@@ -382,7 +382,7 @@ def _load_generation(sc: Scenario, path: Path) -> Lockstep:
         meta = json.loads(blob["meta"])
     except Exception as exc:  # not a checkpoint of ours
         raise damaged(path, exc) from None
-    if meta["config"] != dump_scenario(sc):
+    if not same_scenario(meta["config"], sc):
         raise ConfigError("--resume", f"the scenario differs from the one checkpointed in {path}")
     ls = Lockstep(sc, start_step=meta["steps_done"])
     tensors = blob["tensors"]

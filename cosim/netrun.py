@@ -24,7 +24,13 @@ from cosim.logfiles import spool_logs, write_logs
 from cosim.outputs import atomic_write_bytes, write_json, write_text
 from cosim.progress import Progress
 from cosim.rundir import RunDir
-from cosim.scenario import Scenario, TrafficConfig, dump_scenario, traffic_sizes
+from cosim.scenario import (
+    Scenario,
+    TrafficConfig,
+    dump_scenario,
+    same_scenario,
+    traffic_sizes,
+)
 from cosim.stopping import Stopped
 
 
@@ -191,7 +197,7 @@ def _load_traffic_generation(
         meta = json.loads(str(arrays.pop("__meta__")))
     except Exception as exc:  # not a checkpoint of ours
         raise damaged(path, exc) from None
-    if meta["config"] != dump_scenario(sc):
+    if not same_scenario(meta["config"], sc):
         raise ConfigError("--resume", f"the scenario differs from the one checkpointed in {path}")
     state = meta["network"]
     parts, logs = load_log_parts(path, meta["log_parts"], state["log_rows"])

@@ -68,20 +68,9 @@ def _mean_degree(sc: Scenario) -> float:
     n = t.n_agents
     if n < 2:
         return 0.0
-    if sc.network.channel.KIND == "ideal" or t.kind == "full":
+    if sc.network.channel.KIND == "ideal":
         return float(n - 1)  # the ideal channel is a central bus
-    if t.kind in ("line", "star"):
-        return 2.0 * (n - 1) / n
-    if t.kind == "ring":
-        return 2.0 if n > 2 else 1.0
-    if t.kind == "grid":
-        from channels.topology import _grid_shape
-
-        rows, cols = _grid_shape(t)
-        return 2.0 * (rows * (cols - 1) + cols * (rows - 1)) / n
-    if t.kind == "geometric":
-        return min(float(n - 1), (n - 1) * 3.1416 * t.radius * t.radius)
-    return 2.0 * len(t.edges) / n
+    return t.mean_degree()
 
 
 def _access_rate(sc: Scenario) -> float:

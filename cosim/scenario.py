@@ -230,11 +230,12 @@ def scenario_from_dict(data: Any) -> Scenario:
 
 def _check_network(net: NetworkConfig, traffic: TrafficConfig | None) -> None:
     """Checks that need the whole network: connectivity, grid shape, packet sizes."""
+    from channels.config import GeometricTopology
     from channels.encoding import ItemSizes, check_sizes
     from channels.topology import MAX_PAIRS, check, pairs_to_test
 
     topo = net.topology
-    if topo.kind == "geometric" and pairs_to_test(topo) > MAX_PAIRS:
+    if isinstance(topo, GeometricTopology) and pairs_to_test(topo) > MAX_PAIRS:
         raise ConfigError(
             "network.topology.n_agents",
             f"a geometric topology of {topo.n_agents} agents within radius {topo.radius} "
@@ -381,6 +382,34 @@ def scenario_to_dict(sc: Scenario) -> dict[str, Any]:
 
 def dump_scenario(sc: Scenario) -> str:
     return yaml.safe_dump(scenario_to_dict(sc), sort_keys=False, default_flow_style=None)
+
+
+def upgrade_stored(data: dict[str, Any]) -> dict[str, Any]:
+    """A resolved scenario as an older version stored it (``config.yaml``, a checkpoint), in
+    today's form, so that finished runs and checkpoints of before still match.
+
+    Topologies used to carry every kind's fields (``rows``, ``radius``, ``edges`` ... on a
+    ring too); now each kind has only its own, and the others are dropped.
+    """
+    from channels.config import TopologyConfig
+
+    out = copy.deepcopy(data)
+    topo = (out.get("network") or {}).get("topology")
+    if isinstance(topo, dict):
+        cls = TopologyConfig.registry.get(topo.get("kind", TopologyConfig.DEFAULT_KIND))
+        if cls is not None:
+            own = {f.name for f in dataclasses.fields(cls)} | {"kind"}
+            for key in [k for k in topo if k not in own]:
+                del topo[key]
+    return out
+
+
+def same_scenario(stored: str | dict[str, Any], sc: Scenario) -> bool:
+    """Whether a stored resolved scenario (YAML text or data, any version) is ``sc``."""
+    data = yaml.safe_load(stored) if isinstance(stored, str) else stored
+    if not isinstance(data, dict):
+        return False
+    return upgrade_stored(data) == yaml.safe_load(dump_scenario(sc))
 
 
 def traffic_sizes(sc: Scenario, traffic: TrafficConfig) -> list[Any]:

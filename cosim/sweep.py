@@ -50,8 +50,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from cosim import checkpoints, stopping
 from cosim.configload import ConfigError, apply_override, build, to_dict
 from cosim.divergence import RunDiverged
@@ -59,7 +57,13 @@ from cosim.outputs import write_json, write_text
 from cosim.progress import Progress
 from cosim.rundir import RunDir, SweepDir
 from cosim.runner import run_to_dir
-from cosim.scenario import Scenario, dump_scenario, read_yaml, scenario_from_dict, with_overrides
+from cosim.scenario import (
+    Scenario,
+    read_yaml,
+    same_scenario,
+    scenario_from_dict,
+    with_overrides,
+)
 from cosim.sweepconfig import ConfigEntry, SweepConfig, _sanitise
 
 INDEX = SweepDir.INDEX
@@ -366,10 +370,6 @@ def _stop(ex: cf.ProcessPoolExecutor) -> None:
         proc.join(timeout=10)
 
 
-def _resolved(sc: Scenario) -> Any:
-    return yaml.safe_load(dump_scenario(sc))
-
-
 def _scan(specs: list[RunSpec], out: Path) -> tuple[list[RunSpec], set[str]]:
     """Finished runs are kept (if their config matches); partial ones without a checkpoint
     are deleted."""
@@ -378,8 +378,8 @@ def _scan(specs: list[RunSpec], out: Path) -> tuple[list[RunSpec], set[str]]:
         files = SweepDir(out).run(spec.id)
         d = files.path
         if files.finished:
-            stored = yaml.safe_load(files.config.read_text()) if files.config.is_file() else None
-            if stored != _resolved(scenario_from_dict(spec.data)):
+            stored = files.config.read_text() if files.config.is_file() else ""
+            if not same_scenario(stored, scenario_from_dict(spec.data)):
                 raise ConfigError(
                     str(d),
                     "holds a finished run of a different config; use another --out or delete it",

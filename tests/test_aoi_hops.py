@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from channels.config import TopologyConfig
+from channels.config import topology
 from channels.topology import hop_distances
 from cosim.analytics import pair_hops
 from cosim.report import write_report
@@ -18,17 +18,15 @@ from cosim.scenario import scenario_from_dict
 
 
 def test_hop_distances_of_the_rule_topologies() -> None:
-    line = hop_distances(TopologyConfig(kind="line", n_agents=4))
+    line = hop_distances(topology("line", n_agents=4))
     np.testing.assert_array_equal(line, np.abs(np.subtract.outer(np.arange(4), np.arange(4))))
-    ring = hop_distances(TopologyConfig(kind="ring", n_agents=6))
+    ring = hop_distances(topology("ring", n_agents=6))
     assert ring[0].tolist() == [0, 1, 2, 3, 2, 1]
-    grid = hop_distances(TopologyConfig(kind="grid", n_agents=6, rows=2))  # 2 x 3
+    grid = hop_distances(topology("grid", n_agents=6, rows=2))  # 2 x 3
     assert grid[0].tolist() == [0, 1, 2, 1, 2, 3]  # Manhattan distance
-    full = hop_distances(TopologyConfig(kind="full", n_agents=3))
+    full = hop_distances(topology("full", n_agents=3))
     np.testing.assert_array_equal(full, 1 - np.eye(3, dtype=int))
-    apart = hop_distances(
-        TopologyConfig(kind="edges", n_agents=3, edges=((0, 1),), allow_disconnected=True)
-    )
+    apart = hop_distances(topology("edges", n_agents=3, edges=((0, 1),), allow_disconnected=True))
     assert apart[0].tolist() == [0, 1, -1] and (apart == apart.T).all()
 
 

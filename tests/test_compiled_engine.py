@@ -34,7 +34,7 @@ import pandas as pd
 import pytest
 import yaml
 
-from channels.config import TopologyConfig
+from channels.config import topology as make_topology
 from channels.network import Network
 from channels.topology import neighbours
 from cosim.bench import CASES as BENCH_CASES
@@ -78,7 +78,7 @@ def _topology(r: random.Random, n: int) -> dict[str, Any]:
                 "placement_seed": r.randrange(10**6),
             }
             try:
-                neighbours(TopologyConfig(**topo))
+                neighbours(make_topology(**topo))
             except ValueError:
                 continue
             return topo

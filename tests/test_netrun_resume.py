@@ -155,3 +155,37 @@ def test_a_missing_log_part_is_a_user_error(tmp_path: Path) -> None:
     (tmp_path / "cut" / "checkpoint.log-00001.npz").unlink()
     with pytest.raises(ConfigError, match=r"part .* is missing"):
         run_to_dir(sc, tmp_path / "cut", resume=True, progress=False)
+
+
+def test_a_checkpoint_with_the_flat_topology_of_older_versions_resumes(tmp_path: Path) -> None:
+    """Before topologies were tagged kinds, every stored topology carried every kind's
+    fields; such a checkpoint is the same scenario and resumes to the same results."""
+    import numpy as np
+    import yaml
+
+    from cosim import checkpoints
+    from cosim.netrun import _npz_bytes, read_npz
+
+    sc = scenario(NETWORKS["grid-flooding"])
+    full = run_to_dir(sc, tmp_path / "full", progress=False)
+    cut = tmp_path / "cut"
+    crashed_run(sc, cut, 130)
+    ck = cut / NET_CHECKPOINT
+    arrays = read_npz(ck)
+    meta = json.loads(str(arrays.pop("__meta__")))
+    stored = yaml.safe_load(meta["config"])
+    flat = {"rows": None, "cols": None, "radius": 0.35, "placement_seed": 0, "edges": []}
+    stored["network"]["topology"] = {**stored["network"]["topology"], **flat}
+    meta["config"] = yaml.safe_dump(stored, sort_keys=False, default_flow_style=None)
+    checkpoints.write(ck, _npz_bytes(__meta__=np.array(json.dumps(meta)), **arrays))
+
+    resumed = run_to_dir(sc, cut, resume=True, progress=False)
+    assert resumed["resumed_from_step"] == 120
+    strip = lambda s: {k: v for k, v in s.items() if k not in TIMING}  # noqa: E731
+    assert strip(resumed) == strip(full)
+    meta["config"] = meta["config"].replace("n_agents: 9", "n_agents: 10")
+    crashed_run(sc, tmp_path / "other", 130)
+    ck2 = tmp_path / "other" / NET_CHECKPOINT
+    checkpoints.write(ck2, _npz_bytes(__meta__=np.array(json.dumps(meta)), **arrays))
+    with pytest.raises(ConfigError, match="the scenario differs"):
+        run_to_dir(sc, tmp_path / "other", resume=True, progress=False)
