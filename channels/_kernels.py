@@ -2,7 +2,7 @@
 broadcast flusher in ``channels.network``, on arrays.
 
 Every function here mirrors a method of ``Node`` (named in its docstring) step for step,
-so that both engines give the same logs bit for bit; ``tests/test_compiled_engine.py``
+so that both engines give the same logs bit for bit; ``tests/parity/test_compiled_engine.py``
 checks that on many scenarios. The state layout is described in ``channels.compiled``.
 
 Sets of steps are kept differently from the SimPy engine (same contents, other form):

@@ -205,7 +205,7 @@ def pair_hops(config: dict, n_agents: int) -> np.ndarray:
 def flooding_reference(hops: np.ndarray, config: dict) -> np.ndarray:
     """The mean policy age at ``hops`` hops from a lone flooding source on a line of
     Bernoulli(p) channels, one fragment per policy and one slot per step: hops / p - 1
-    (derived and tested in ``tests/test_netrun_closed_forms.py``). A lower reference
+    (derived and tested in ``tests/oracles/test_netrun_closed_forms.py``). A lower reference
     for real runs, where every agent floods and a policy takes several fragments; NaN
     where the run's channel is not Bernoulli or a step is not one slot. A propagation
     delay of D slots adds D per hop."""

@@ -588,7 +588,7 @@ _HOPS_NOTE = (
     "Time-average AoI (steps) of the pairs at each hop distance (the ideal channel is a "
     "central bus: one hop), mean ± std over seeds; data: the local tuples of that origin. "
     "Reference: hops / p - 1, a lone flooding source on a line with one-fragment policies "
-    "over Bernoulli(p) (tests/test_netrun_closed_forms.py); real runs, where every agent "
+    "over Bernoulli(p) (tests/oracles/test_netrun_closed_forms.py); real runs, where every agent "
     "floods and relays share their slots, sit above it. Data: aoi_hops.csv."
 )
 

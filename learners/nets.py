@@ -9,7 +9,7 @@ receive zero gradient, so they stay zero.
 The backward passes are written out instead of using autograd because a training step needs
 only some of the gradients (weight gradients for the critic's own loss, input gradients for
 the actor's loss through the critic) and because autograd's per-op bookkeeping costs about as
-much as the arithmetic at these sizes. ``tests/test_learners_nets.py`` checks them against
+much as the arithmetic at these sizes. ``tests/learning/test_learners_nets.py`` checks them against
 autograd.
 """
 

@@ -1,6 +1,6 @@
 """Output hashes of every shipped scenario at a short length: the refactoring harness.
 
-``tests/test_output_hashes.py`` runs each case and compares its hashes with
+``tests/parity/test_output_hashes.py`` runs each case and compares its hashes with
 ``tests/golden_hashes.json``. Only what is the same on every machine is kept there: the
 network's outputs (deliveries, AoI records, the AoI and availability summaries, packet and
 bit counts) depend on the seeded channel and the message sizes alone, while rewards and
@@ -14,7 +14,7 @@ after::
     diff before.json after.json
 
 After a change that is meant to alter the network's outputs, rewrite the golden file:
-``COSIM_UPDATE_GOLDEN=1 python -m pytest tests/test_output_hashes.py``.
+``COSIM_UPDATE_GOLDEN=1 python -m pytest tests/parity/test_output_hashes.py``.
 """
 
 from __future__ import annotations

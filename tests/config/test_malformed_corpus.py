@@ -1,4 +1,4 @@
-"""The malformed-scenario corpus: every file under ``tests/malformed`` is one way to be wrong.
+"""The malformed-scenario corpus: each file under ``tests/config/malformed`` is wrong one way.
 
 ``cosim run FILE`` must refuse each with exit code 2 and one ``error: <field>: <problem>``
 line on stderr (no traceback), before it writes any file (an empty ``--out`` may be left).
@@ -20,7 +20,7 @@ from cosim.cli import main
 
 CORPUS = Path(__file__).parent / "malformed"
 FILES = sorted(CORPUS.glob("*.yaml"))
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 NO_HEADER = {"file_empty.yaml": "the file is empty"}
 """Files that cannot hold the ``# expect:`` line (it would make them something else)."""

@@ -21,7 +21,7 @@ def _golden() -> dict[str, dict[str, str]]:
 
 def test_the_harness_covers_every_scenario_file() -> None:
     names = {c.name.split("[")[0].split("/")[0] for c in CASES}
-    files = {p.stem for p in (Path(__file__).parents[1] / "scenarios").glob("*.yaml")}
+    files = {p.stem for p in (Path(__file__).parents[2] / "scenarios").glob("*.yaml")}
     assert files <= names and any(c.name.endswith("[compiled]") for c in CASES)
     assert sum(c.name.startswith("tiny/") for c in CASES) >= 8
 

@@ -16,7 +16,7 @@ from cosim.cli import main
 from cosim.configload import ConfigError
 from cosim.scenario import scenario_from_dict
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def _cli(*args: str) -> tuple[int, str, str]:

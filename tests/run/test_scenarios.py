@@ -11,7 +11,7 @@ from cosim.runner import run_to_dir
 from cosim.scenario import load_scenario, read_yaml
 from cosim.sweep import run_sweep
 
-ROOT = Path(__file__).resolve().parents[1] / "scenarios"
+ROOT = Path(__file__).resolve().parents[2] / "scenarios"
 TINY = sorted((ROOT / "tiny").glob("*.yaml"))
 FULL = sorted(ROOT.glob("*.yaml"))
 

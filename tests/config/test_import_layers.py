@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 RUN_LAYER = {"cosim.lockstep", "cosim.netrun", "cosim.runner", "cosim.sweep"}
 CONFIG_LAYER = ["cosim.configload", "cosim.scenario", "cosim.sweepconfig"]
 
