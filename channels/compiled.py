@@ -32,15 +32,7 @@ import numpy as np
 from channels.aoi import AoiLog
 from channels.config import AlternateScheduleConfig, NetworkConfig, ShareScheduleConfig
 from channels.encoding import ItemSizes
-from channels.models import (
-    NEVER,
-    AlohaChannel,
-    BernoulliChannel,
-    ErasureChannel,
-    IdealChannel,
-    build_channel,
-    model_for,
-)
+from channels.models import NEVER, KernelForm, build_channel, kernel_form_of
 from channels.network import (
     DeliveryLog,
     check_agent_sizes,
@@ -78,11 +70,9 @@ def unsupported(
     cfg: NetworkConfig, sizes: list[ItemSizes], end_slot: int, replay_capacity: int = 0
 ) -> str | None:
     """Why the compiled engine cannot run this network-only scenario (None: it can)."""
-    model = model_for(cfg.channel)
-    if model not in (BernoulliChannel, IdealChannel, AlohaChannel, ErasureChannel):
-        return f"channel kind {cfg.channel.KIND!r} (it runs bernoulli, aloha, erasure, ideal)"
-    if getattr(cfg.channel, "ack", False):
-        return "erasure with ack (retransmissions)"
+    form = kernel_form_of(cfg.channel)
+    if isinstance(form, str):
+        return form
     if cfg.outages:
         return "outages"
     if cfg.delay_slots:
@@ -189,15 +179,17 @@ class CompiledNetwork:
         C[K.C_HORIZON] = horizon
         C[K.C_RECORD] = cfg.record_deliveries
         C[K.C_REPCAP] = replay_capacity
-        if isinstance(channel, AlohaChannel):
-            C[K.C_ALOHA] = 2 if channel.full_duplex else 1
+        form = kernel_form_of(cfg.channel)
+        assert isinstance(form, KernelForm), form  # unsupported() said why not
+        if form.hearing == "aloha":
+            C[K.C_ALOHA] = 2 if form.full_duplex else 1
         CF = np.zeros(K.CF_FIELDS, np.float64)
         CF[K.CF_BUDGET] = channel.budget
         CF[K.CF_RSHARE] = routing.relay_share
         CF[K.CF_SHARE] = 0.0 if alternate else schedule.policy_share  # type: ignore[attr-defined]
-        if isinstance(channel, ErasureChannel):
+        if form.hearing == "erasure":
             C[K.C_ERASURE] = 1
-            CF[K.CF_Q] = channel.q
+            CF[K.CF_Q] = form.q
 
         ring = _pow2(horizon + 2)
         frags = [s.fragment_bits() for s in sizes]
@@ -244,11 +236,11 @@ class CompiledNetwork:
         G = np.zeros(K.G_FIELDS, np.int64)
         G[K.G_EID] = n
         self.gap_p = 0.0
-        if isinstance(channel, BernoulliChannel):
-            p = channel.cfg.p  # type: ignore[attr-defined]
+        if form.access == "bernoulli":  # the model draws its gaps with GapSamplers
+            p = form.p
             C[K.C_GAPMODE] = 1 if 0.0 < p < 1.0 else (0 if p >= 1.0 else 2)
             self.gap_p = p
-            self.samplers = channel.samplers
+            self.samplers = channel.samplers  # type: ignore[attr-defined]
         GB = np.zeros((n, 512), np.int64)
         for i in range(n):
             S[i, K.NEXT] = min(channel.first_access(i), NEVER)

@@ -11,6 +11,7 @@ Each model answers two questions for the network:
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Iterator, Sequence
+from dataclasses import dataclass
 from functools import partial
 from typing import ClassVar
 
@@ -60,6 +61,21 @@ class GapSampler:
 
     def load_state(self, buf: list[int]) -> None:
         self.buf = list(buf)
+
+
+@dataclass(frozen=True)
+class KernelForm:
+    """How the compiled engine runs a channel model (``channels.compiled``): which access
+    rule and which hearing rule of its kernels, with their parameters."""
+
+    access: str
+    """``every_slot`` or ``bernoulli`` (independent access with probability ``p``)."""
+    hearing: str
+    """``all`` (every neighbour hears), ``aloha`` (exactly one sending neighbour, and the
+    receiver silent unless ``full_duplex``) or ``erasure`` (each neighbour with prob. ``q``)."""
+    p: float = 1.0
+    q: float = 1.0
+    full_duplex: bool = False
 
 
 class ChannelModel:
@@ -117,11 +133,37 @@ class ChannelModel:
     def load_state(self, state: dict[str, object]) -> None:
         return None
 
+    @classmethod
+    def kernel_form(cls, cfg: ChannelConfig) -> KernelForm | str:
+        """The compiled engine's form of this model for ``cfg``, or why it has none.
+
+        Read from the model's own class only (:func:`kernel_form_of`): a subclass that
+        changes how gaps are drawn or who hears must declare its form again.
+        """
+        return _no_form(cfg)
+
+
+def _no_form(cfg: ChannelConfig) -> str:
+    return f"channel kind {cfg.KIND!r} has no compiled form (the SimPy engine runs it)"
+
+
+def kernel_form_of(cfg: ChannelConfig) -> KernelForm | str:
+    """The compiled form of the channel ``cfg`` (its model's own declaration, not an
+    inherited one), or why there is none."""
+    model = model_for(cfg)
+    if "kernel_form" not in model.__dict__:
+        return _no_form(cfg)
+    return model.kernel_form(cfg)
+
 
 class IdealChannel(ChannelModel):
     """Every slot, every packet reaches every other agent (a central bus)."""
 
     CONFIG = IdealChannelConfig
+
+    @classmethod
+    def kernel_form(cls, cfg: ChannelConfig) -> KernelForm | str:
+        return KernelForm(access="every_slot", hearing="all")
 
     def hear(
         self, slot: int, txs: Sequence[Transmission], nbrs: Sequence[Sequence[int]]
@@ -159,6 +201,10 @@ class BernoulliChannel(ChannelModel):
         for s, buf in zip(self.samplers, state["buffers"], strict=True):  # type: ignore[arg-type]
             s.load_state(buf)
 
+    @classmethod
+    def kernel_form(cls, cfg: ChannelConfig) -> KernelForm | str:
+        return KernelForm(access="bernoulli", hearing="all", p=cfg.p)  # type: ignore[attr-defined]
+
 
 class AlohaChannel(BernoulliChannel):
     """Slotted ALOHA on one shared medium per neighbourhood: collisions destroy packets."""
@@ -170,6 +216,15 @@ class AlohaChannel(BernoulliChannel):
     def __init__(self, cfg: AlohaChannelConfig, n_agents: int, rng: np.random.Generator) -> None:
         super().__init__(cfg, n_agents, rng)  # type: ignore[arg-type]
         self.full_duplex = cfg.full_duplex
+
+    @classmethod
+    def kernel_form(cls, cfg: ChannelConfig) -> KernelForm | str:
+        return KernelForm(
+            access="bernoulli",
+            hearing="aloha",
+            p=cfg.p,  # type: ignore[attr-defined]
+            full_duplex=cfg.full_duplex,  # type: ignore[attr-defined]
+        )
 
     def hear(
         self, slot: int, txs: Sequence[Transmission], nbrs: Sequence[Sequence[int]]
@@ -196,6 +251,12 @@ class ErasureChannel(ChannelModel):
         self.q = cfg.q
         self.acks = cfg.ack
         self.max_retries = cfg.max_retries
+
+    @classmethod
+    def kernel_form(cls, cfg: ChannelConfig) -> KernelForm | str:
+        if cfg.ack:  # type: ignore[attr-defined]
+            return "erasure with ack (retransmissions)"
+        return KernelForm(access="every_slot", hearing="erasure", q=cfg.q)  # type: ignore[attr-defined]
 
     def hear(
         self, slot: int, txs: Sequence[Transmission], nbrs: Sequence[Sequence[int]]

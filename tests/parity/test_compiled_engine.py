@@ -26,15 +26,18 @@ import math
 import random
 import subprocess
 import sys
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import pandas as pd
 import pytest
 import yaml
 
+from channels.config import BernoulliChannelConfig
 from channels.config import topology as make_topology
+from channels.models import BernoulliChannel, KernelForm, kernel_form_of
 from channels.network import Network
 from channels.topology import neighbours
 from cosim.bench import CASES as BENCH_CASES
@@ -708,3 +711,63 @@ def test_both_engines_satisfy_the_one_engine_interface() -> None:
     outage = scenario_from_dict({**data, "network": {**data["network"], "delay_slots": 2}})
     engine, reason = choose_engine(outage.network, sizes, outage.slots, 100)
     assert engine == "simpy" and reason == "delay_slots > 0"
+
+
+# --------------------------------------------------------------- kernel forms
+
+
+@pytest.fixture
+def plugin_channels() -> Any:
+    """Two Bernoulli-like plugin kinds, registered for one test only: one declares its
+    kernel form again, one changes the gaps and declares none."""
+    from channels.config import ChannelConfig
+    from channels.models import ChannelModel
+
+    @dataclass(frozen=True)
+    class _SlowAccessConfig(BernoulliChannelConfig):
+        KIND: ClassVar[str] = "test_slow_access"
+
+    class _SlowAccess(BernoulliChannel):
+        CONFIG = _SlowAccessConfig
+
+        @classmethod
+        def kernel_form(cls, cfg: Any) -> KernelForm | str:
+            return KernelForm(access="bernoulli", hearing="all", p=cfg.p)
+
+    @dataclass(frozen=True)
+    class _EveryOtherConfig(BernoulliChannelConfig):
+        KIND: ClassVar[str] = "test_every_other"
+
+    class _EveryOther(BernoulliChannel):
+        CONFIG = _EveryOtherConfig
+
+        def gap(self, node: int) -> int:
+            return 2
+
+    yield
+    for cfg in (_SlowAccessConfig, _EveryOtherConfig):
+        del ChannelConfig.registry[cfg.KIND]
+        del ChannelModel._by_config[cfg]
+
+
+@pytest.mark.usefixtures("plugin_channels")
+def test_a_channel_model_declares_its_kernel_form_and_is_run_by_the_compiled_engine() -> None:
+    data = _edge({"channel": {"kind": "test_slow_access", "p": 0.4, "bits_per_slot": 1000}})
+    assert isinstance(kernel_form_of(scenario_from_dict(data).network.channel), KernelForm)
+    net = compiled_run(data)
+    assert isinstance(net, compiled_class())
+    plain = _edge({"channel": {"kind": "bernoulli", "p": 0.4, "bits_per_slot": 1000}})
+    assert_same_run(net, simpy_run(data), scenario_from_dict(data).steps)
+    assert_same_run(net, compiled_run(plain), scenario_from_dict(data).steps)
+
+
+@pytest.mark.usefixtures("plugin_channels")
+def test_a_model_that_declares_no_form_does_not_inherit_one() -> None:
+    data = _edge({"channel": {"kind": "test_every_other", "bits_per_slot": 1000}})
+    why = kernel_form_of(scenario_from_dict(data).network.channel)
+    assert why == "channel kind 'test_every_other' has no compiled form (the SimPy engine runs it)"
+    data["network"]["engine"] = "auto"
+    assert type(build_traffic_network(scenario_from_dict(data))) is Network
+    data["network"]["engine"] = "compiled"
+    with pytest.raises(ConfigError, match=r"^network\.engine: .*test_every_other"):
+        build_traffic_network(scenario_from_dict(data))
