@@ -1,4 +1,7 @@
-"""Checkpoint files in two generations, so a damaged newest one still leaves a way back.
+"""Checkpoints of both kinds of run, in one place: their payloads (a network-only run's
+``numpy.savez`` arrays with the metadata as JSON, a learning run's ``torch.save`` blob), the
+append-only log parts they list, and the two generations every checkpoint is kept in, so a
+damaged newest one still leaves a way back.
 
 Every checkpoint (a learning run's ``checkpoint.pt``, a network-only run's
 ``checkpoint.npz``) is written sealed (a SHA-256 of its payload in front), flushed to disk
@@ -16,25 +19,41 @@ overwritten while it is still the previous one.
 from __future__ import annotations
 
 import hashlib
+import io
 import os
 import sys
 import tempfile
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
-from typing import TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
+
+import numpy as np
 
 from cosim.configload import ConfigError
+from cosim.outputs import atomic_write_bytes
 from cosim.rundir import CHECKPOINTS, RUN_FILES, RunDir, log_parts_glob
+
+if TYPE_CHECKING:
+    from channels.engine import NetworkEngine
 
 __all__ = [
     "DamagedCheckpoint",
+    "LogParts",
+    "check_resumable",
     "damaged",
     "exists",
+    "load_log_parts",
     "load_newest",
+    "npz_bytes",
     "previous",
+    "read_npz",
     "read_sealed",
+    "read_torch",
     "remove",
+    "save_log_part",
     "seal",
+    "torch_bytes",
     "write",
 ]
 
@@ -197,3 +216,116 @@ def tidy_finished(out: Path) -> None:
             tmp.unlink(missing_ok=True)
     for spool in out.glob(".spool-*.npy"):  # logs spooled during the run, now written
         spool.unlink(missing_ok=True)
+
+
+@dataclass
+class LogParts:
+    """The append-only part files that hold a checkpointed run's logs.
+
+    The AoI and delivery logs only grow, so each checkpoint writes just the rows added
+    since the previous one into a new part file, and the checkpoint proper (the network
+    state, rewritten each time) lists the parts. A long run's checkpoints then cost what
+    was added, not the whole log again.
+    """
+
+    files: list[str]
+    saved: tuple[int, int] = (0, 0)  # AoI rows, delivery rows already in the parts
+
+
+def npz_bytes(**arrays: np.ndarray) -> bytes:
+    """A network-only checkpoint's or a log part's payload (``numpy.savez``, no pickles)."""
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    return buf.getvalue()
+
+
+def read_npz(path: Path) -> dict[str, np.ndarray]:
+    """All arrays of a checkpoint or log part (checksum checked; older files too)."""
+    data = read_sealed(path)
+    try:
+        with np.load(io.BytesIO(data), allow_pickle=False) as z:
+            return {k: z[k] for k in z.files}
+    except Exception as exc:  # truncated or corrupted: zip or npy header errors
+        raise damaged(path, exc) from None
+
+
+def save_log_part(
+    net: NetworkEngine, path: Path, parts: LogParts
+) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """Write the log rows added since the last checkpoint as the next part file beside
+    ``path``; return the network state and the arrays left for the checkpoint proper.
+
+    The part goes first: a crash before the checkpoint is rewritten leaves the previous
+    checkpoint, which lists only the parts before this one (this one is overwritten next).
+    """
+    state, arrays = net.state_dict(parts.saved)
+    name = f"{path.stem}.log-{len(parts.files):05d}.npz"
+    part = npz_bytes(aoi_rows=arrays.pop("aoi_rows"), delivery_rows=arrays.pop("delivery_rows"))
+    atomic_write_bytes(path.with_name(name), seal(part), durable=True)
+    parts.files.append(name)
+    parts.saved = (state["log_rows"][0], state["log_rows"][1])
+    return state, arrays
+
+
+def load_log_parts(
+    path: Path, files: list[str], counted: list[int]
+) -> tuple[LogParts, dict[str, np.ndarray]]:
+    """Read the log parts a checkpoint lists (``aoi_rows``, ``delivery_rows``), checking
+    that they add up to the rows the checkpoint ``counted``."""
+    logs: dict[str, list[np.ndarray]] = {"aoi_rows": [], "delivery_rows": []}
+    for name in files:
+        part = path.with_name(name)
+        if not part.is_file():
+            raise ConfigError("--resume", f"checkpoint part {part} is missing")
+        z = read_npz(part)
+        for key, chunks in logs.items():
+            if key not in z:
+                raise damaged(part, KeyError(key))
+            chunks.append(z[key])
+    from channels.network import DeliveryLog
+
+    widths = {"aoi_rows": 5, "delivery_rows": len(DeliveryLog.COLUMNS)}
+    arrays = {
+        key: np.concatenate(chunks).reshape(-1, widths[key])
+        if chunks
+        else np.zeros((0, widths[key]), np.int64)
+        for key, chunks in logs.items()
+    }
+    saved = (len(arrays["aoi_rows"]), len(arrays["delivery_rows"]))
+    if list(saved) != list(counted):
+        raise ConfigError("--resume", f"checkpoint parts in {path.parent} do not add up")
+    return LogParts(list(files), saved), arrays
+
+
+def torch_bytes(blob: dict[str, Any]) -> bytes:
+    """A learning checkpoint's payload: ``torch.save`` of tensors, plain containers and
+    JSON strings only, so it loads back with ``weights_only=True``."""
+    import torch
+
+    buf = io.BytesIO()
+    torch.save(blob, buf)
+    return buf.getvalue()
+
+
+def read_torch(path: Path) -> dict[str, Any]:
+    """The blob of a learning checkpoint (checksum checked; older unsealed files too)."""
+    import torch
+
+    data = read_sealed(path)
+    try:
+        return torch.load(io.BytesIO(data), weights_only=True)
+    except Exception as exc:  # truncated or corrupted: zip or pickle errors
+        raise damaged(path, exc) from None
+
+
+def check_resumable(path: Path, setting: str) -> None:
+    """Refuse ``--resume`` in one line where there is nothing to resume from: a finished run
+    (tidied first), or no checkpoint at ``path`` (``setting`` turns checkpoints on)."""
+    out = path.parent
+    if RunDir(out).finished:
+        tidy_finished(out)
+        raise ConfigError(
+            "--resume", f"{out} holds a finished run; run without --resume to redo it"
+        )
+    if not exists(path):
+        raise ConfigError("--resume", f"no checkpoint in {out} (set {setting})")

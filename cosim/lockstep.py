@@ -31,18 +31,11 @@ from channels import ACT, PHASES, TRAIN, ItemSizes
 from channels.engine import build_network
 from channels.intervals import Run
 from cosim import checkpoints, rundir, stopping
-from cosim.checkpoints import damaged, read_sealed
+from cosim.checkpoints import LogParts, damaged, load_log_parts, save_log_part
 from cosim.configload import ConfigError, section_errors
 from cosim.divergence import Diverged, RunDiverged, check_actions, check_metrics
 from cosim.logfiles import spool_logs
-from cosim.netrun import (
-    LogParts,
-    RunResult,
-    load_log_parts,
-    save_log_part,
-    seeds,
-    write_run_outputs,
-)
+from cosim.netrun import RunResult, seeds, write_run_outputs
 from cosim.outputs import atomic_write_bytes, write_parquet
 from cosim.progress import Progress
 from cosim.rundir import RunDir
@@ -327,8 +320,7 @@ CHECKPOINT = rundir.LEARNING_CHECKPOINT
 
 def save_checkpoint(ls: Lockstep, path: Path) -> None:
     """Everything to continue bit-identically, written atomically; reads back with
-    :func:`read_checkpoint` (a sealed ``torch.save`` of tensors, plain containers and one
-    JSON string: it loads with ``weights_only=True``)."""
+    ``checkpoints.read_torch``, weights only)."""
     import json
 
     import torch
@@ -352,20 +344,7 @@ def save_checkpoint(ls: Lockstep, path: Path) -> None:
         tensors[f"store/{name}"] = torch.from_numpy(ring)
     tensors["copies"] = torch.from_numpy(ls.copies.copy())
     blob = {"meta": json.dumps(meta), "tensors": tensors, "learners": ls.learners.state_dict()}
-    buf = io.BytesIO()
-    torch.save(blob, buf)
-    checkpoints.write(path, buf.getvalue())
-
-
-def read_checkpoint(path: Path) -> dict[str, Any]:
-    """The blob of a learning checkpoint (checksum checked; older unsealed files too)."""
-    import torch
-
-    data = read_sealed(path)
-    try:
-        return torch.load(io.BytesIO(data), weights_only=True)
-    except Exception as exc:  # truncated or corrupted: zip or pickle errors
-        raise damaged(path, exc) from None
+    checkpoints.write(path, checkpoints.torch_bytes(blob))
 
 
 def load_checkpoint(sc: Scenario, path: Path) -> Lockstep:
@@ -377,7 +356,7 @@ def load_checkpoint(sc: Scenario, path: Path) -> Lockstep:
 def _load_generation(sc: Scenario, path: Path) -> Lockstep:
     import json
 
-    blob = read_checkpoint(path)
+    blob = checkpoints.read_torch(path)
     try:
         meta = json.loads(blob["meta"])
     except Exception as exc:  # not a checkpoint of ours
@@ -431,13 +410,7 @@ def run_learning(
     files = RunDir(out)
     ckpt = files.checkpoint(learning=True)
     if resume:
-        if files.finished:
-            checkpoints.tidy_finished(out)
-            raise ConfigError(
-                "--resume", f"{out} holds a finished run; run without --resume to redo it"
-            )
-        if not checkpoints.exists(ckpt):
-            raise ConfigError("--resume", f"no checkpoint in {out} (set train.checkpoint_every)")
+        checkpoints.check_resumable(ckpt, "train.checkpoint_every")
         ls = load_checkpoint(sc, ckpt)
     else:
         ls = Lockstep(sc)
@@ -485,7 +458,6 @@ def save_learners(ls: Lockstep, path: Path) -> None:
     """The learners' final state (networks, targets, copies, optimisers, replay, RNGs),
     loadable into ``build_learners(cfg, obs_dims, act_dims, seed)`` with
     ``load_state_dict(torch.load(path, weights_only=True))``."""
-    import io
 
     import torch
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import io
 import json
 import sys
 import time
@@ -15,13 +14,19 @@ import numpy as np
 import pandas as pd
 
 from channels.engine import NetworkEngine, build_network, choose_engine
-from channels.network import DeliveryLog
 from cosim import checkpoints, rundir, stopping
 from cosim.analytics import aoi_frame, aoi_summary
-from cosim.checkpoints import damaged, read_sealed, seal
+from cosim.checkpoints import (
+    LogParts,
+    damaged,
+    load_log_parts,
+    npz_bytes,
+    read_npz,
+    save_log_part,
+)
 from cosim.configload import ConfigError, section_errors
 from cosim.logfiles import spool_logs, write_logs
-from cosim.outputs import atomic_write_bytes, write_json, write_text
+from cosim.outputs import write_json, write_text
 from cosim.progress import Progress
 from cosim.rundir import RunDir
 from cosim.scenario import (
@@ -83,82 +88,6 @@ class RunResult:
 NET_CHECKPOINT = rundir.NETWORK_CHECKPOINT
 
 
-@dataclass
-class LogParts:
-    """The append-only part files that hold a checkpointed run's logs.
-
-    The AoI and delivery logs only grow, so each checkpoint writes just the rows added
-    since the previous one into a new part file, and the checkpoint proper (the network
-    state, rewritten each time) lists the parts. A long run's checkpoints then cost what
-    was added, not the whole log again.
-    """
-
-    files: list[str]
-    saved: tuple[int, int] = (0, 0)  # AoI rows, delivery rows already in the parts
-
-
-def _npz_bytes(**arrays: np.ndarray) -> bytes:
-    buf = io.BytesIO()
-    np.savez(buf, **arrays)
-    return buf.getvalue()
-
-
-def read_npz(path: Path) -> dict[str, np.ndarray]:
-    """All arrays of a checkpoint or log part (checksum checked; older files too)."""
-    data = read_sealed(path)
-    try:
-        with np.load(io.BytesIO(data), allow_pickle=False) as z:
-            return {k: z[k] for k in z.files}
-    except Exception as exc:  # truncated or corrupted: zip or npy header errors
-        raise damaged(path, exc) from None
-
-
-def save_log_part(
-    net: NetworkEngine, path: Path, parts: LogParts
-) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
-    """Write the log rows added since the last checkpoint as the next part file beside
-    ``path``; return the network state and the arrays left for the checkpoint proper.
-
-    The part goes first: a crash before the checkpoint is rewritten leaves the previous
-    checkpoint, which lists only the parts before this one (this one is overwritten next).
-    """
-    state, arrays = net.state_dict(parts.saved)
-    name = f"{path.stem}.log-{len(parts.files):05d}.npz"
-    part = _npz_bytes(aoi_rows=arrays.pop("aoi_rows"), delivery_rows=arrays.pop("delivery_rows"))
-    atomic_write_bytes(path.with_name(name), seal(part), durable=True)
-    parts.files.append(name)
-    parts.saved = (state["log_rows"][0], state["log_rows"][1])
-    return state, arrays
-
-
-def load_log_parts(
-    path: Path, files: list[str], counted: list[int]
-) -> tuple[LogParts, dict[str, np.ndarray]]:
-    """Read the log parts a checkpoint lists (``aoi_rows``, ``delivery_rows``), checking
-    that they add up to the rows the checkpoint ``counted``."""
-    logs: dict[str, list[np.ndarray]] = {"aoi_rows": [], "delivery_rows": []}
-    for name in files:
-        part = path.with_name(name)
-        if not part.is_file():
-            raise ConfigError("--resume", f"checkpoint part {part} is missing")
-        z = read_npz(part)
-        for key, chunks in logs.items():
-            if key not in z:
-                raise damaged(part, KeyError(key))
-            chunks.append(z[key])
-    widths = {"aoi_rows": 5, "delivery_rows": len(DeliveryLog.COLUMNS)}
-    arrays = {
-        key: np.concatenate(chunks).reshape(-1, widths[key])
-        if chunks
-        else np.zeros((0, widths[key]), np.int64)
-        for key, chunks in logs.items()
-    }
-    saved = (len(arrays["aoi_rows"]), len(arrays["delivery_rows"]))
-    if list(saved) != list(counted):
-        raise ConfigError("--resume", f"checkpoint parts in {path.parent} do not add up")
-    return LogParts(list(files), saved), arrays
-
-
 def save_traffic_checkpoint(
     net: NetworkEngine, sc: Scenario, path: Path, steps: int, wall: float, parts: LogParts
 ) -> None:
@@ -171,21 +100,13 @@ def save_traffic_checkpoint(
         "log_parts": parts.files,
         "network": state,
     }
-    checkpoints.write(path, _npz_bytes(__meta__=np.array(json.dumps(meta)), **arrays))
+    checkpoints.write(path, npz_bytes(__meta__=np.array(json.dumps(meta)), **arrays))
 
 
 def load_traffic_checkpoint(sc: Scenario, path: Path) -> tuple[NetworkEngine, int, float, LogParts]:
     """Rebuild the network saved in ``path`` (or in its previous generation when the newest
     is damaged): (network, steps done, wall seconds so far, the log parts to continue)."""
-    if RunDir(path.parent).finished:
-        checkpoints.tidy_finished(path.parent)
-        raise ConfigError(
-            "--resume", f"{path.parent} holds a finished run; run without --resume to redo it"
-        )
-    if not checkpoints.exists(path):
-        raise ConfigError(
-            "--resume", f"no checkpoint in {path.parent} (set traffic.checkpoint_every)"
-        )
+    checkpoints.check_resumable(path, "traffic.checkpoint_every")
     return checkpoints.load_newest(path, lambda p: _load_traffic_generation(sc, p))
 
 

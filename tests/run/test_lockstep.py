@@ -12,9 +12,9 @@ import pandas as pd
 import pytest
 
 from cosim.analytics import aoi_frame
+from cosim.checkpoints import read_npz, read_torch
 from cosim.configload import ConfigError
-from cosim.lockstep import Lockstep, read_checkpoint, run_learning
-from cosim.netrun import read_npz
+from cosim.lockstep import Lockstep, run_learning
 from cosim.scenario import scenario_from_dict
 
 SMALL_LEARNER = {
@@ -164,7 +164,7 @@ def test_resume_from_a_checkpoint_of_an_earlier_version(tmp_path: Path) -> None:
     cut = tmp_path / "cut"
     crash_at(sc, cut, 160)
     ckpt = cut / "checkpoint.pt"
-    blob = read_checkpoint(ckpt)
+    blob = read_torch(ckpt)
     meta = json.loads(blob["meta"])
     for key in ("aoi_rows", "delivery_rows"):
         chunks = []
@@ -207,7 +207,7 @@ def test_resume_with_a_tuple_store_sized_otherwise(tmp_path: Path, rows: int) ->
     cut = tmp_path / "cut"
     crash_at(sc, cut, 160)
     ckpt = cut / "checkpoint.pt"
-    blob = read_checkpoint(ckpt)
+    blob = read_torch(ckpt)
     done = json.loads(blob["meta"])["steps_done"]
     for name in ("s", "a", "s2", "r"):
         ring = blob["tensors"][f"store/{name}"]
@@ -238,7 +238,7 @@ def test_resume_after_kill_equals_uninterrupted(tmp_path: Path) -> None:
 
     import torch
 
-    blob = read_checkpoint(tmp_path / "cut" / "checkpoint.pt")
+    blob = read_torch(tmp_path / "cut" / "checkpoint.pt")
     assert "learners" in blob
     # each checkpoint wrote only the log rows added since the one before
     meta = json.loads(blob["meta"])
@@ -309,7 +309,7 @@ def test_never_reset_noise_continues_across_a_checkpoint(tmp_path: Path) -> None
     run_learning(sc, tmp_path / "full", progress=False)
     crash_at(sc, tmp_path / "cut", 160)
 
-    blob = read_checkpoint(tmp_path / "cut" / "checkpoint.pt")
+    blob = read_torch(tmp_path / "cut" / "checkpoint.pt")
     assert blob["learners"]["noise"]["x"].abs().min() > 0  # saved mid-process, not at mu
     run_learning(sc, tmp_path / "cut", resume=True, progress=False)
     pd.testing.assert_frame_equal(

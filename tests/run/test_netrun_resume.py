@@ -164,7 +164,7 @@ def test_a_checkpoint_with_the_flat_topology_of_older_versions_resumes(tmp_path:
     import yaml
 
     from cosim import checkpoints
-    from cosim.netrun import _npz_bytes, read_npz
+    from cosim.checkpoints import npz_bytes, read_npz
 
     sc = scenario(NETWORKS["grid-flooding"])
     full = run_to_dir(sc, tmp_path / "full", progress=False)
@@ -177,7 +177,7 @@ def test_a_checkpoint_with_the_flat_topology_of_older_versions_resumes(tmp_path:
     flat = {"rows": None, "cols": None, "radius": 0.35, "placement_seed": 0, "edges": []}
     stored["network"]["topology"] = {**stored["network"]["topology"], **flat}
     meta["config"] = yaml.safe_dump(stored, sort_keys=False, default_flow_style=None)
-    checkpoints.write(ck, _npz_bytes(__meta__=np.array(json.dumps(meta)), **arrays))
+    checkpoints.write(ck, npz_bytes(__meta__=np.array(json.dumps(meta)), **arrays))
 
     resumed = run_to_dir(sc, cut, resume=True, progress=False)
     assert resumed["resumed_from_step"] == 120
@@ -186,6 +186,6 @@ def test_a_checkpoint_with_the_flat_topology_of_older_versions_resumes(tmp_path:
     meta["config"] = meta["config"].replace("n_agents: 9", "n_agents: 10")
     crashed_run(sc, tmp_path / "other", 130)
     ck2 = tmp_path / "other" / NET_CHECKPOINT
-    checkpoints.write(ck2, _npz_bytes(__meta__=np.array(json.dumps(meta)), **arrays))
+    checkpoints.write(ck2, npz_bytes(__meta__=np.array(json.dumps(meta)), **arrays))
     with pytest.raises(ConfigError, match="the scenario differs"):
         run_to_dir(sc, tmp_path / "other", resume=True, progress=False)
