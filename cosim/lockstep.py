@@ -30,17 +30,16 @@ import simpy
 from channels import ACT, PHASES, TRAIN, ItemSizes
 from channels.engine import build_network
 from channels.intervals import Run
-from cosim import checkpoints, rundir, stopping
+from cosim import checkpoints, rundir
 from cosim.checkpoints import LogParts, damaged, load_log_parts, save_log_part
 from cosim.configload import ConfigError, section_errors
 from cosim.divergence import Diverged, RunDiverged, check_actions, check_metrics
+from cosim.driver import drive
 from cosim.logfiles import spool_logs
 from cosim.netrun import RunResult, seeds, write_run_outputs
 from cosim.outputs import atomic_write_bytes, write_parquet
-from cosim.progress import Progress
 from cosim.rundir import RunDir
 from cosim.scenario import Scenario, dump_scenario, same_scenario
-from cosim.stopping import Stopped
 
 STORE_FIELDS = ("s", "a", "s2", "r", "terminal")
 """The tuple store's arrays, as checkpoints hold them."""
@@ -184,6 +183,11 @@ class Lockstep:
         self.log_parts = LogParts([])  # the log rows the checkpoints have written so far
         self.resumed_from = start_step
         self._arrived: list[tuple[int, int, Any]] = []  # policy versions not yet handed over
+        # the epoch in progress (a checkpoint is taken between epochs: none when resumed)
+        self._states: list[np.ndarray] | None = None
+        self._stats = EpochStats()
+        self._t_step = 0
+        self._epoch_ended = False
 
     # ------------------------------------------------------------------ network hooks
     def _on_policy(self, receiver: int, origin: int, version: int, payload: Any, step: int) -> None:
@@ -206,59 +210,81 @@ class Lockstep:
         return s, a, r, s2, terminal
 
     # ------------------------------------------------------------------ the loop
-    def _step_loop(self, bar: Progress | None):  # type: ignore[no-untyped-def]
-        sc, env, k = self.sc, self.env, self.sc.network.slots_per_step
-        horizon = self.spec.horizon
-        states: list[np.ndarray] | None = None
-        stats = EpochStats()
-        t_step = 0
-        for n in range(self.steps_done, sc.steps):
-            yield env.timeout(PHASES * n * k + ACT - env.now)
-            if states is None:
-                states = self.task.reset(self.task_rng)
-                self.learners.reset_noise()
-                t_step = 0
-            actions = self.learners.act(states, explore=True)
-            check_actions(n, actions)
-            res = self.task.step(actions)
-            self.store.put(
-                n,
-                states,
-                actions,
-                res.next_states,
-                np.asarray(res.rewards, np.float32),
-                bool(getattr(res, "terminated", False)),
-            )
-            stats.rewards.append(np.asarray(res.rewards, np.float64))
-            states = res.next_states
-            t_step += 1
-            done = bool(res.done) or t_step >= horizon
-            yield env.timeout(PHASES * ((n + 1) * k - 1) + TRAIN - env.now)
-            self.net.flush((n + 1) * k)
-            self.net.compact_logs()
-            self._apply_arrivals()
-            t0 = time.perf_counter()
-            metrics = self.learners.train_step()
-            check_metrics(n, metrics)
-            stats.add_metrics(metrics)
-            self.train_time += time.perf_counter() - t0
-            self.steps_done = n + 1
-            if done:
-                self._end_epoch(stats)
-                stats = EpochStats()
-                states = None
-                every = sc.train.checkpoint_every
-                if every and self.checkpoint_path and len(self.epoch_rows) % every == 0:
-                    save_checkpoint(self, self.checkpoint_path)
-                signum = stopping.requested()
-                if signum is not None and n + 1 < sc.steps:  # stop at an epoch boundary
-                    if self.stop_path is not None:
-                        save_checkpoint(self, self.stop_path)
-                    raise Stopped(signum, n + 1, self.stop_path is not None)
-            if bar is not None:
-                bar.update(n + 1, self._bar_text())
-        if stats.rewards:
-            self._end_epoch(stats)
+    def step(self) -> None:
+        """Step ``steps_done``: act at its first slot, run its slots, train at its last.
+
+        SimPy runs the network's events up to each phase (its accesses fall on SEND phases
+        only, so nothing of the network happens at ACT or TRAIN); a learning run may
+        checkpoint or stop where an epoch ends (``at_boundary``), as all of its epoch's
+        state is then in the learners, the replay and the tuple store.
+        """
+        k, n = self.sc.network.slots_per_step, self.steps_done
+        _run_through(self.env, PHASES * n * k + ACT)
+        if self._states is None:
+            self._states = self.task.reset(self.task_rng)
+            self.learners.reset_noise()
+            self._t_step = 0
+        states = self._states
+        actions = self.learners.act(states, explore=True)
+        check_actions(n, actions)
+        res = self.task.step(actions)
+        self.store.put(
+            n,
+            states,
+            actions,
+            res.next_states,
+            np.asarray(res.rewards, np.float32),
+            bool(getattr(res, "terminated", False)),
+        )
+        self._stats.rewards.append(np.asarray(res.rewards, np.float64))
+        self._states = res.next_states
+        self._t_step += 1
+        done = bool(res.done) or self._t_step >= self.spec.horizon
+        _run_through(self.env, PHASES * ((n + 1) * k - 1) + TRAIN)
+        self.net.flush((n + 1) * k)
+        self.net.compact_logs()
+        self._apply_arrivals()
+        t0 = time.perf_counter()
+        metrics = self.learners.train_step()
+        check_metrics(n, metrics)
+        self._stats.add_metrics(metrics)
+        self.train_time += time.perf_counter() - t0
+        self.steps_done = n + 1
+        self._epoch_ended = done
+        if done:
+            self._end_epoch(self._stats)
+            self._stats = EpochStats()
+            self._states = None
+
+    # the run as cosim.driver.drive sees it: one step per stretch
+    def stops(self, steps: int) -> range:
+        return range(self.steps_done + 1, steps + 1)
+
+    def advance(self, step: int) -> None:
+        assert step == self.steps_done + 1, (step, self.steps_done)
+        self.step()
+
+    def at_boundary(self) -> bool:
+        return self._epoch_ended
+
+    def checkpoint_due(self, step: int, steps: int) -> bool:
+        every = self.sc.train.checkpoint_every
+        return bool(every) and len(self.epoch_rows) % every == 0
+
+    def save_checkpoint(self, path: Path) -> None:
+        save_checkpoint(self, path)
+
+    def bar_text(self) -> str:
+        return self._bar_text()
+
+    def finish(self) -> None:
+        """A last, partial epoch ends with the run; what is in the air is resolved."""
+        if self._stats.rewards:
+            self._end_epoch(self._stats)
+            self._stats = EpochStats()
+        _run_through(self.env, PHASES * self.sc.slots - 1)
+        self.net.flush(self.sc.slots)
+        self._apply_arrivals()
 
     def _bar_text(self) -> str:
         if not self.epoch_rows:
@@ -293,19 +319,27 @@ class Lockstep:
         return float(np.mean(totals))
 
     def run(self, progress: bool | None = None) -> RunResult:
-        t0 = time.perf_counter()
-        with Progress(self.sc.steps, self.sc.name, enabled=progress) as bar:
-            bar.update(self.steps_done)
-            if self.steps_done < self.sc.steps:  # else resumed from a checkpoint at the end
-                self.env.process(self._step_loop(bar))
-                self.env.run(until=PHASES * self.sc.slots)
-        self.net.flush(self.sc.slots)
-        self._apply_arrivals()
-        wall = time.perf_counter() - t0
+        """Run to the end (through :func:`cosim.driver.drive`), checkpointing into
+        ``checkpoint_path`` every ``train.checkpoint_every`` epochs."""
+        wall = drive(
+            self,
+            self.sc.steps,
+            self.sc.name,
+            progress=progress,
+            checkpoint=self.checkpoint_path,
+            stop_path=self.stop_path,
+        )
         return RunResult(self.net, self.sc.steps, wall, {})
 
     def epochs_frame(self) -> pd.DataFrame:
         return pd.DataFrame(self.epoch_rows)
+
+
+def _run_through(env: simpy.Environment, t: int) -> None:
+    """Process every event of ``env`` up to and including time ``t`` (``env.run(until=t)``
+    would leave the events at ``t``, and refuses a ``t`` that is now)."""
+    while env.peek() <= t:
+        env.step()
 
 
 def store_rows(sc: Scenario) -> int:

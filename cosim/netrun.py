@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 
 from channels.engine import NetworkEngine, build_network, choose_engine
-from cosim import checkpoints, rundir, stopping
+from cosim import checkpoints, rundir
 from cosim.analytics import aoi_frame, aoi_summary
 from cosim.checkpoints import (
     LogParts,
@@ -25,6 +25,7 @@ from cosim.checkpoints import (
     save_log_part,
 )
 from cosim.configload import ConfigError, section_errors
+from cosim.driver import drive
 from cosim.logfiles import spool_logs, write_logs
 from cosim.outputs import write_json, write_text
 from cosim.progress import Progress
@@ -36,7 +37,6 @@ from cosim.scenario import (
     same_scenario,
     traffic_sizes,
 )
-from cosim.stopping import Stopped
 
 
 def seeds(root: int) -> dict[str, np.random.SeedSequence]:
@@ -148,6 +148,45 @@ def _stops(steps: int, done: int, every: int) -> list[int]:
     return sorted(m for m in marks if m > done)
 
 
+class TrafficStretches:
+    """A network-only run for :func:`cosim.driver.drive`: the network advanced to the next
+    progress mark or checkpoint step at a time; every stop is a boundary."""
+
+    def __init__(
+        self, sc: Scenario, net: NetworkEngine, done: int, wall_before: float, parts: LogParts
+    ) -> None:
+        self.sc, self.net, self.steps_done = sc, net, done
+        self.every = (sc.traffic or TrafficConfig()).checkpoint_every
+        self.wall_before, self.parts = wall_before, parts
+        self.t0 = time.perf_counter()
+
+    def stops(self, steps: int) -> list[int]:
+        return _stops(steps, self.steps_done, self.every)
+
+    def advance(self, step: int) -> None:
+        self.net.run_slots(step * self.sc.network.slots_per_step)
+        self.net.compact_logs()
+        self.steps_done = step
+
+    def at_boundary(self) -> bool:
+        return True
+
+    def checkpoint_due(self, step: int, steps: int) -> bool:
+        return bool(self.every) and step % self.every == 0 and step < steps
+
+    def wall(self) -> float:
+        return self.wall_before + time.perf_counter() - self.t0
+
+    def save_checkpoint(self, path: Path) -> None:
+        save_traffic_checkpoint(self.net, self.sc, path, self.steps_done, self.wall(), self.parts)
+
+    def bar_text(self) -> str:
+        return ""
+
+    def finish(self) -> None:
+        return None
+
+
 def run_traffic(
     sc: Scenario,
     *,
@@ -157,7 +196,6 @@ def run_traffic(
 ) -> RunResult:
     """Run a network-only scenario to the end, checkpointing into ``checkpoint`` every
     ``traffic.checkpoint_every`` steps; ``resume`` continues from that file."""
-    every = (sc.traffic or TrafficConfig()).checkpoint_every if checkpoint else 0
     if resume:
         assert checkpoint is not None
         net, done, wall_before, parts = load_traffic_checkpoint(sc, checkpoint)
@@ -165,30 +203,15 @@ def run_traffic(
         net, done, wall_before, parts = build_traffic_network(sc), 0, 0.0, LogParts([])
     if checkpoint is not None:  # a run directory: long logs spool there, not in memory
         spool_logs(net, checkpoint.parent)
-    k = sc.network.slots_per_step
     if net.engine == "compiled":  # load the kernels before the clock starts
         from channels.compiled import warm_up
 
         warm_up(_notice if Progress.shows(progress) else None)
-    t0 = time.perf_counter()
-    with Progress(sc.steps, f"{sc.name}", enabled=progress) as bar:
-        bar.update(done)
-        for step in _stops(sc.steps, done, every):
-            net.run_slots(step * k)
-            net.compact_logs()
-            bar.update(step)
-            if checkpoint and every and step % every == 0 and step < sc.steps:
-                wall = wall_before + time.perf_counter() - t0
-                save_traffic_checkpoint(net, sc, checkpoint, step, wall, parts)
-            signum = stopping.requested()
-            if signum is not None and step < sc.steps:
-                if checkpoint is not None:
-                    wall = wall_before + time.perf_counter() - t0
-                    save_traffic_checkpoint(net, sc, checkpoint, step, wall, parts)
-                raise Stopped(signum, step, checkpoint is not None)
-    wall = wall_before + time.perf_counter() - t0
+    run = TrafficStretches(sc, net, done, wall_before, parts)
+    due = checkpoint if run.every else None
+    drive(run, sc.steps, sc.name, progress=progress, checkpoint=due, stop_path=checkpoint)
     extra = {"resumed_from_step": done} if resume else {}
-    return RunResult(net, sc.steps, wall, extra)
+    return RunResult(net, sc.steps, run.wall(), extra)
 
 
 def network_summary(
