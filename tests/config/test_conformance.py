@@ -407,12 +407,14 @@ def test_cosim_check_runs_the_checks_of_a_plugins_kinds(tmp_path: Path) -> None:
     )
     assert bad.returncode == 1
     assert bad.stdout.splitlines()[0].startswith("FAIL task drift: AssertionError: task conf")
-    none = subprocess.run(
-        [*_cosim(), "check", "json"], cwd=tmp_path, capture_output=True, text=True
-    )
-    assert none.returncode == 2 and none.stderr.startswith("error: modules: they register no")
-    missing = subprocess.run(
-        [*_cosim(), "check", "no_such_module"], cwd=tmp_path, capture_output=True, text=True
-    )
-    assert missing.returncode == 2
-    assert missing.stderr.startswith("error: modules[0]: cannot import 'no_such_module'")
+
+
+def test_cosim_check_refuses_modules_without_kinds_in_one_line(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    from cosim.cli import main
+
+    assert main(["check", "json"]) == 2
+    assert capsys.readouterr().err.startswith("error: modules: they register no")
+    assert main(["check", "no_such_module"]) == 2
+    assert capsys.readouterr().err.startswith("error: modules[0]: cannot import 'no_such_module'")
