@@ -38,6 +38,7 @@ import yaml
 from cosim.analytics import segments
 from cosim.configload import ConfigError
 from cosim.rundir import SUMMARY, RunDir, SweepDir
+from cosim.scenario import upgrade_stored
 
 INDEX = SweepDir.INDEX
 """The file that makes a directory a sweep directory."""
@@ -329,7 +330,10 @@ def load_run(path: str | Path) -> Run:
             raise ConfigError(str(p), f"is an unfinished run (no {SUMMARY}); run it again")
         raise _not_results(p)
     config = yaml.safe_load(files.config.read_text()) if files.config.is_file() else {}
-    return Run(p, config or {}, _read_json(files.summary))
+    # in today's form: a run written by an older version loads as a scenario again
+    return Run(
+        p, upgrade_stored(config) if isinstance(config, dict) else {}, _read_json(files.summary)
+    )
 
 
 def load_sweep(path: str | Path) -> Sweep:

@@ -210,3 +210,25 @@ def test_network_only_run_has_no_learners(sweep_dir: Path) -> None:
     with pytest.raises(ConfigError, match=r"has no learners.pt \(a network-only run\)"):
         load_run(sweep_dir / "net,p=0.05/seed_0").learners()
     assert load_run(sweep_dir / "random/seed_0").learners().n_agents == 2
+
+
+def test_a_run_written_with_the_old_flat_topology_loads_as_a_scenario(
+    sweep_dir: Path, tmp_path: Path
+) -> None:
+    """Runs of versions before the tagged topologies stored every kind's fields; they load,
+    and their config builds a scenario again (what diagnose and the reports do)."""
+    import shutil
+
+    from cosim.scenario import scenario_from_dict
+
+    old = tmp_path / "old_run"
+    shutil.copytree(sweep_dir / "random/seed_1", old)
+    config = yaml.safe_load((old / "config.yaml").read_text())
+    config["network"]["topology"].update(
+        {"rows": None, "cols": None, "radius": 0.35, "placement_seed": 0, "edges": []}
+    )
+    (old / "config.yaml").write_text(yaml.safe_dump(config, sort_keys=False))
+    run = load_run(old)
+    assert "radius" not in run.config["network"]["topology"]
+    assert scenario_from_dict(run.config).network.topology.kind == "full"
+    assert run.learners() is not None
