@@ -61,6 +61,11 @@ class TopologyConfig:
         return 2.0 * len(self.edge_pairs()) / n if n > 1 else 0.0
 
 
+def _tree_degree(n: int) -> float:
+    """Mean degree of a tree on n nodes (a line, a star): n - 1 links, each counted twice."""
+    return 2.0 * (n - 1) / n if n > 1 else 0.0
+
+
 def topology(kind: str = TopologyConfig.DEFAULT_KIND, **fields: object) -> TopologyConfig:
     """The topology config of ``kind`` (e.g. ``topology("ring", n_agents=6)``)."""
     cls = TopologyConfig.registry.get(kind)
@@ -98,8 +103,7 @@ class LineTopology(TopologyConfig):
         return {(u, u + 1) for u in range(self.n_agents - 1)}
 
     def mean_degree(self) -> float:
-        n = self.n_agents
-        return 2.0 * (n - 1) / n if n > 1 else 0.0
+        return _tree_degree(self.n_agents)
 
 
 @dataclass(frozen=True)
@@ -132,8 +136,7 @@ class StarTopology(TopologyConfig):
         return {(0, v) for v in range(1, self.n_agents)}
 
     def mean_degree(self) -> float:
-        n = self.n_agents
-        return 2.0 * (n - 1) / n if n > 1 else 0.0
+        return _tree_degree(self.n_agents)
 
 
 @dataclass(frozen=True)
