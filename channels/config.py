@@ -1,8 +1,9 @@
 """Typed network configuration: topology, channel model, routing, schedule, encoding.
 
-Plain frozen dataclasses (stdlib only). Field ``metadata`` holds a one-line ``doc`` and
-bounds that the scenario loader in ``cosim`` enforces with dotted-path errors; cross-field
-rules raise ``ValueError("<field>: <problem>")`` from ``__post_init__``.
+Frozen dataclasses of the project's config kit (:mod:`channels.fields`): each field's
+metadata holds a one-line ``doc`` and its bounds or choices, checked on construction and
+again, with dotted paths, by the scenario loader in ``cosim``; cross-field rules live in
+``_check`` and raise :class:`~channels.fields.FieldError` naming the field.
 """
 
 from __future__ import annotations
@@ -11,15 +12,11 @@ import math
 from dataclasses import dataclass, field
 from typing import ClassVar
 
-from channels.registry import register
-
-
-def _doc(text: str, **bounds: object) -> dict[str, object]:
-    return {"doc": text, **bounds}
+from channels.fields import ConfigBase, FieldError, meta, register
 
 
 @dataclass(frozen=True)
-class TopologyConfig:
+class TopologyConfig(ConfigBase):
     """Who hears whom: an undirected graph over agents 0..n_agents-1; ``kind`` picks the
     subclass, which holds the graph rule and its own fields.
 
@@ -32,9 +29,9 @@ class TopologyConfig:
     """Connected by construction: validating it needs no graph (cheap for any n)."""
     registry: ClassVar[dict[str, type[TopologyConfig]]] = {}
 
-    n_agents: int = field(default=2, metadata=_doc("number of agents D", ge=1))
+    n_agents: int = field(default=2, metadata=meta("number of agents D", ge=1))
     allow_disconnected: bool = field(
-        default=False, metadata=_doc("accept a graph in which some agents cannot reach others")
+        default=False, metadata=meta("accept a graph in which some agents cannot reach others")
     )
 
     def __init_subclass__(cls, **kwargs: object) -> None:
@@ -70,7 +67,7 @@ def topology(kind: str = TopologyConfig.DEFAULT_KIND, **fields: object) -> Topol
     """The topology config of ``kind`` (e.g. ``topology("ring", n_agents=6)``)."""
     cls = TopologyConfig.registry.get(kind)
     if cls is None:
-        raise ValueError(f"kind: unknown topology {kind!r}")
+        raise FieldError("kind", f"unknown topology {kind!r}")
     return cls(**fields)  # type: ignore[arg-type]
 
 
@@ -145,17 +142,17 @@ class GridTopology(TopologyConfig):
 
     KIND: ClassVar[str] = "grid"
     CONNECTED_BY_RULE: ClassVar[bool] = True
-    rows: int | None = field(default=None, metadata=_doc("grid rows (default: square)"))
-    cols: int | None = field(default=None, metadata=_doc("grid columns"))
+    rows: int | None = field(default=None, metadata=meta("grid rows (default: square)"))
+    cols: int | None = field(default=None, metadata=meta("grid columns"))
 
-    def __post_init__(self) -> None:
+    def _check(self) -> None:
         rows, cols = self.rows, self.cols
         if rows is not None and rows < 1:
-            raise ValueError("rows: must be >= 1")
+            raise FieldError("rows", "must be >= 1")
         if cols is not None and cols < 1:
-            raise ValueError("cols: must be >= 1")
+            raise FieldError("cols", "must be >= 1")
         if rows is not None and cols is not None and rows * cols != self.n_agents:
-            raise ValueError(f"rows: rows*cols = {rows * cols} != n_agents = {self.n_agents}")
+            raise FieldError("rows", f"rows*cols = {rows * cols} != n_agents = {self.n_agents}")
         self.shape()  # the agents must fill the grid
 
     def shape(self) -> tuple[int, int]:
@@ -165,15 +162,15 @@ class GridTopology(TopologyConfig):
             return rows, cols
         if rows is not None:
             if n % rows:
-                raise ValueError(f"rows: {n} agents do not fill {rows} rows")
+                raise FieldError("rows", f"{n} agents do not fill {rows} rows")
             return rows, n // rows
         if cols is not None:
             if n % cols:
-                raise ValueError(f"cols: {n} agents do not fill {cols} columns")
+                raise FieldError("cols", f"{n} agents do not fill {cols} columns")
             return n // cols, cols
         side = math.isqrt(n)
         if side * side != n:
-            raise ValueError(f"rows: {n} agents are not a square grid; give rows and cols")
+            raise FieldError("rows", f"{n} agents are not a square grid; give rows and cols")
         return side, side
 
     def edge_pairs(self) -> set[tuple[int, int]]:
@@ -198,8 +195,8 @@ class GeometricTopology(TopologyConfig):
     """Agents placed uniformly at random in the unit square, linked within ``radius``."""
 
     KIND: ClassVar[str] = "geometric"
-    radius: float = field(default=0.35, metadata=_doc("link radius in the unit square", gt=0.0))
-    placement_seed: int = field(default=0, metadata=_doc("seed of the random node placement", ge=0))
+    radius: float = field(default=0.35, metadata=meta("link radius in the unit square", gt=0.0))
+    placement_seed: int = field(default=0, metadata=meta("seed of the random node placement", ge=0))
 
     def edge_pairs(self) -> set[tuple[int, int]]:
         import numpy as np
@@ -224,18 +221,19 @@ class EdgesTopology(TopologyConfig):
 
     KIND: ClassVar[str] = "edges"
     edges: tuple[tuple[int, int], ...] = field(
-        default=(), metadata=_doc("undirected edges [[u, v], ...]")
+        default=(), metadata=meta("undirected edges [[u, v], ...]")
     )
 
-    def __post_init__(self) -> None:
+    def _check(self) -> None:
         for k, (u, v) in enumerate(self.edges):
             for end in (u, v):
                 if not 0 <= end < self.n_agents:
-                    raise ValueError(
-                        f"edges[{k}]: node {end} does not exist (agents are 0..{self.n_agents - 1})"
+                    raise FieldError(
+                        f"edges[{k}]",
+                        f"node {end} does not exist (agents are 0..{self.n_agents - 1})",
                     )
             if u == v:
-                raise ValueError(f"edges[{k}]: self-loop on node {u}")
+                raise FieldError(f"edges[{k}]", f"self-loop on node {u}")
 
     def edge_pairs(self) -> set[tuple[int, int]]:
         return {(min(u, v), max(u, v)) for u, v in self.edges}
@@ -248,7 +246,7 @@ class EdgesTopology(TopologyConfig):
 
 
 @dataclass(frozen=True)
-class ChannelConfig:
+class ChannelConfig(ConfigBase):
     """Base of the channel models; ``kind`` picks the subclass."""
 
     KIND: ClassVar[str] = ""
@@ -283,10 +281,10 @@ class BernoulliChannelConfig(ChannelConfig):
 
     KIND: ClassVar[str] = "bernoulli"
     p: float = field(
-        default=0.3679, metadata=_doc("channel access probability per slot", ge=0.0, le=1.0)
+        default=0.3679, metadata=meta("channel access probability per slot", ge=0.0, le=1.0)
     )
     bits_per_slot: int = field(
-        default=15000, metadata=_doc("bits an agent may send per access", gt=0)
+        default=15000, metadata=meta("bits an agent may send per access", gt=0)
     )
 
 
@@ -296,13 +294,13 @@ class ErasureChannelConfig(ChannelConfig):
 
     KIND: ClassVar[str] = "erasure"
     q: float = field(
-        default=0.5, metadata=_doc("per-packet, per-receiver success probability", ge=0.0, le=1.0)
+        default=0.5, metadata=meta("per-packet, per-receiver success probability", ge=0.0, le=1.0)
     )
     bits_per_slot: int = field(
-        default=15000, metadata=_doc("bits an agent may send per slot", gt=0)
+        default=15000, metadata=meta("bits an agent may send per slot", gt=0)
     )
-    ack: bool = field(default=False, metadata=_doc("retransmit packets some neighbour missed"))
-    max_retries: int = field(default=3, metadata=_doc("retransmissions per packet with ack", ge=0))
+    ack: bool = field(default=False, metadata=meta("retransmit packets some neighbour missed"))
+    max_retries: int = field(default=3, metadata=meta("retransmissions per packet with ack", ge=0))
 
 
 @dataclass(frozen=True)
@@ -310,10 +308,10 @@ class AlohaChannelConfig(ChannelConfig):
     """Shared medium: a receiver gets a packet only if exactly one neighbour transmitted."""
 
     KIND: ClassVar[str] = "aloha"
-    p: float = field(default=0.1, metadata=_doc("transmit probability per slot", ge=0.0, le=1.0))
-    bits_per_slot: int = field(default=15000, metadata=_doc("bits per transmission", gt=0))
+    p: float = field(default=0.1, metadata=meta("transmit probability per slot", ge=0.0, le=1.0))
+    bits_per_slot: int = field(default=15000, metadata=meta("bits per transmission", gt=0))
     full_duplex: bool = field(
-        default=False, metadata=_doc("a transmitting agent can still receive in the same slot")
+        default=False, metadata=meta("a transmitting agent can still receive in the same slot")
     )
 
 
@@ -323,59 +321,59 @@ class GilbertElliottChannelConfig(ChannelConfig):
 
     KIND: ClassVar[str] = "gilbert_elliott"
     p_good_to_bad: float = field(
-        default=0.05, metadata=_doc("P(good -> bad) per slot", ge=0.0, le=1.0)
+        default=0.05, metadata=meta("P(good -> bad) per slot", ge=0.0, le=1.0)
     )
     p_bad_to_good: float = field(
-        default=0.3, metadata=_doc("P(bad -> good) per slot", ge=0.0, le=1.0)
+        default=0.3, metadata=meta("P(bad -> good) per slot", ge=0.0, le=1.0)
     )
     loss_good: float = field(
-        default=0.0, metadata=_doc("packet loss probability in good", ge=0.0, le=1.0)
+        default=0.0, metadata=meta("packet loss probability in good", ge=0.0, le=1.0)
     )
     loss_bad: float = field(
-        default=1.0, metadata=_doc("packet loss probability in bad", ge=0.0, le=1.0)
+        default=1.0, metadata=meta("packet loss probability in bad", ge=0.0, le=1.0)
     )
     bits_per_slot: int = field(
-        default=15000, metadata=_doc("bits an agent may send per slot", gt=0)
+        default=15000, metadata=meta("bits an agent may send per slot", gt=0)
     )
 
-    def __post_init__(self) -> None:
+    def _check(self) -> None:
         if self.p_good_to_bad + self.p_bad_to_good == 0.0:
-            raise ValueError(
-                "p_bad_to_good: the chain never moves (both transition probabilities 0)"
+            raise FieldError(
+                "p_bad_to_good", "the chain never moves (both transition probabilities 0)"
             )
 
 
 @dataclass(frozen=True)
-class RoutingConfig:
+class RoutingConfig(ConfigBase):
     """How received items travel on: flooding (relay to neighbours) or single hop only."""
 
     kind: str = field(
-        default="flooding", metadata=_doc("forwarding protocol", choices=("flooding", "none"))
+        default="flooding", metadata=meta("forwarding protocol", choices=("flooding", "none"))
     )
     relay_order: str = field(
         default="freshest",
-        metadata=_doc(
+        metadata=meta(
             "which origin's relayed item goes first (see Node._pick)",
             choices=("freshest", "fifo", "newest_version", "round_robin"),
         ),
     )
     relay_share: float = field(
         default=0.5,
-        metadata=_doc(
+        metadata=meta(
             "share of a node's sends given to relayed items when both are waiting", ge=0.0, le=1.0
         ),
     )
     prune: bool = field(
         default=True,
-        metadata=_doc("skip relaying when every neighbour already heard the same transmission"),
+        metadata=meta("skip relaying when every neighbour already heard the same transmission"),
     )
     relay_max_age: int = field(
-        default=1000, metadata=_doc("relayed tuples older than this many steps are dropped", ge=1)
+        default=1000, metadata=meta("relayed tuples older than this many steps are dropped", ge=1)
     )
 
 
 @dataclass(frozen=True)
-class ScheduleConfig:
+class ScheduleConfig(ConfigBase):
     """Base of the transmit schedules (what a node puts in its budget)."""
 
     KIND: ClassVar[str] = ""
@@ -383,10 +381,10 @@ class ScheduleConfig:
     registry: ClassVar[dict[str, type[ScheduleConfig]]] = {}
 
     tuple_order: str = field(
-        default="newest", metadata=_doc("order of queued own tuples", choices=("newest", "fifo"))
+        default="newest", metadata=meta("order of queued own tuples", choices=("newest", "fifo"))
     )
     tuple_queue: int = field(
-        default=1000, metadata=_doc("own tuples kept waiting; older ones are dropped", ge=1)
+        default=1000, metadata=meta("own tuples kept waiting; older ones are dropped", ge=1)
     )
 
     def __init_subclass__(cls, **kwargs: object) -> None:
@@ -402,7 +400,7 @@ class AlternateScheduleConfig(ScheduleConfig):
 
     KIND: ClassVar[str] = "alternate"
     tuples_per_batch: int = field(
-        default=33, metadata=_doc("tuples sent between two policy versions", ge=1)
+        default=33, metadata=meta("tuples sent between two policy versions", ge=1)
     )
 
 
@@ -413,18 +411,18 @@ class ShareScheduleConfig(ScheduleConfig):
     KIND: ClassVar[str] = "share"
     policy_share: float = field(
         default=0.5,
-        metadata=_doc("fraction of access slots for policies (1 = only policies)", ge=0.0, le=1.0),
+        metadata=meta("fraction of access slots for policies (1 = only policies)", ge=0.0, le=1.0),
     )
 
 
 @dataclass(frozen=True)
-class EncodingConfig:
+class EncodingConfig(ConfigBase):
     """How items become bits (see docs: 986 float32 values -> 3 packets of 15000 bits)."""
 
     value: str = field(
-        default="float32", metadata=_doc("number encoding", choices=("float32", "float16"))
+        default="float32", metadata=meta("number encoding", choices=("float32", "float16"))
     )
-    header_bits: int = field(default=64, metadata=_doc("bits of header per packet", ge=0))
+    header_bits: int = field(default=64, metadata=meta("bits of header per packet", ge=0))
 
     @property
     def value_bits(self) -> int:
@@ -432,69 +430,70 @@ class EncodingConfig:
 
 
 @dataclass(frozen=True)
-class OutageConfig:
+class OutageConfig(ConfigBase):
     """A window of slots [start, end) in which a node, or a link, carries nothing."""
 
-    start: int = field(metadata=_doc("first slot of the outage", ge=0))
-    end: int = field(metadata=_doc("first slot after the outage", ge=0))
-    node: int | None = field(default=None, metadata=_doc("the agent that is down"))
+    start: int = field(metadata=meta("first slot of the outage", ge=0))
+    end: int = field(metadata=meta("first slot after the outage", ge=0))
+    node: int | None = field(default=None, metadata=meta("the agent that is down"))
     link: tuple[int, int] | None = field(
-        default=None, metadata=_doc("the undirected link that is down")
+        default=None, metadata=meta("the undirected link that is down")
     )
 
-    def __post_init__(self) -> None:
+    def _check(self) -> None:
         if self.end <= self.start:
-            raise ValueError(f"end: must be > start ({self.start}), got {self.end}")
+            raise FieldError("end", f"must be > start ({self.start}), got {self.end}")
         if (self.node is None) == (self.link is None):
-            raise ValueError("node: give exactly one of node or link")
+            raise FieldError("node", "give exactly one of node or link")
 
 
 @dataclass(frozen=True)
-class NetworkConfig:
+class NetworkConfig(ConfigBase):
     """Everything about the network between the agents."""
 
-    topology: TopologyConfig = field(default_factory=FullTopology, metadata=_doc("the graph"))
+    topology: TopologyConfig = field(default_factory=FullTopology, metadata=meta("the graph"))
     channel: ChannelConfig = field(
-        default_factory=BernoulliChannelConfig, metadata=_doc("the channel model")
+        default_factory=BernoulliChannelConfig, metadata=meta("the channel model")
     )
-    routing: RoutingConfig = field(default_factory=RoutingConfig, metadata=_doc("forwarding"))
+    routing: RoutingConfig = field(default_factory=RoutingConfig, metadata=meta("forwarding"))
     schedule: ScheduleConfig = field(
-        default_factory=AlternateScheduleConfig, metadata=_doc("what each node sends")
+        default_factory=AlternateScheduleConfig, metadata=meta("what each node sends")
     )
-    encoding: EncodingConfig = field(default_factory=EncodingConfig, metadata=_doc("bits per item"))
+    encoding: EncodingConfig = field(default_factory=EncodingConfig, metadata=meta("bits per item"))
     slots_per_step: int = field(
-        default=1, metadata=_doc("channel slots per environment step", ge=1)
+        default=1, metadata=meta("channel slots per environment step", ge=1)
     )
     delay_slots: int = field(
-        default=0, metadata=_doc("propagation delay added to every delivery", ge=0)
+        default=0, metadata=meta("propagation delay added to every delivery", ge=0)
     )
     outages: tuple[OutageConfig, ...] = field(
-        default=(), metadata=_doc("scheduled node/link outages")
+        default=(), metadata=meta("scheduled node/link outages")
     )
     record_deliveries: bool = field(
-        default=True, metadata=_doc("keep one record per received packet")
+        default=True, metadata=meta("keep one record per received packet")
     )
     engine: str = field(
         default="auto",
-        metadata=_doc(
+        metadata=meta(
             "slot engine of network-only runs: compiled (numba), simpy, or auto (compiled "
             "where it can run the scenario)",
             choices=("auto", "compiled", "simpy"),
         ),
     )
 
-    def __post_init__(self) -> None:
+    def _check(self) -> None:
         n = self.topology.n_agents
         budget = self.channel.budget_bits
         if budget <= self.encoding.header_bits:
-            raise ValueError(
-                f"channel.bits_per_slot: {int(budget)} bits cannot hold one packet header "
-                f"of {self.encoding.header_bits} bits"
+            raise FieldError(
+                "channel.bits_per_slot",
+                f"{int(budget)} bits cannot hold one packet header "
+                f"of {self.encoding.header_bits} bits",
             )
         for k, o in enumerate(self.outages):
             ends = [o.node] if o.node is not None else list(o.link or ())
             for end in ends:
                 if not 0 <= end < n:
-                    raise ValueError(
-                        f"outages[{k}]: node {end} does not exist (agents are 0..{n - 1})"
+                    raise FieldError(
+                        f"outages[{k}]", f"node {end} does not exist (agents are 0..{n - 1})"
                     )

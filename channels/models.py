@@ -25,8 +25,8 @@ from channels.config import (
     GilbertElliottChannelConfig,
     IdealChannelConfig,
 )
+from channels.fields import register
 from channels.packets import Packet
-from channels.registry import register
 
 Transmission = tuple[int, list[Packet]]
 NEVER = 1 << 62

@@ -1,13 +1,13 @@
 """Build typed, frozen config dataclasses from plain YAML data, with dotted-path errors.
 
 Every component package (``channels``, ``learners``, ``cosim.tasks``) declares its configs
-as frozen dataclasses using only the standard library: a field's ``metadata`` carries a
-one-line ``doc`` and optional bounds (``ge``, ``gt``, ``le``, ``lt``) or ``choices``; a
+with the project's config kit (:mod:`channels.fields`): frozen dataclasses whose fields carry
+a one-line ``doc`` and optional bounds (``ge``, ``gt``, ``le``, ``lt``) or ``choices``; a
 class-level ``registry`` on a base class turns a field into a tagged union selected by
-``kind``; cross-field checks live in ``__post_init__`` and raise
-``ValueError("<field>: <problem>")``. This module is the one place that reads dicts into
-those classes, so every user mistake is reported the same way: ``ConfigError`` with the
-dotted path of the offending field.
+``kind``; cross-field checks live in ``_check`` and raise ``FieldError(field, problem)``.
+This module is the one place that reads dicts into those classes (converting what YAML
+leaves ambiguous, such as ``1e-3`` or ``e^-4`` as text), so every user mistake is reported
+the same way: ``ConfigError`` with the dotted path of the offending field.
 """
 
 from __future__ import annotations
@@ -23,24 +23,7 @@ from typing import Any, get_args, get_origin
 
 import yaml
 
-
-class ConfigError(ValueError):
-    """A user mistake in a scenario: ``path`` is the dotted field, ``problem`` what is wrong."""
-
-    def __init__(self, path: str, problem: str) -> None:
-        self.path = _printable(str(path))[:_MAX_TEXT] or "<root>"
-        text = " ".join(line.strip() for line in str(problem).splitlines() if line.strip())
-        self.problem = text if len(text) <= _MAX_TEXT else text[: _MAX_TEXT - 5] + " ..."
-        super().__init__(f"{self.path}: {self.problem}")
-
-
-_MAX_TEXT = 500
-"""Longest path or problem kept: a whole huge value quoted back is no help on one line."""
-
-
-def _printable(text: str) -> str:
-    """``text`` with control characters escaped, so that a user's key stays on one line."""
-    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+from channels.fields import ConfigError, FieldError, check_bounds
 
 
 class _StrictLoader(yaml.SafeLoader):
@@ -71,11 +54,11 @@ def load_yaml(text: str) -> Any:
 
 @contextlib.contextmanager
 def section_errors(section: str, *, all_values: bool = False) -> Iterator[None]:
-    """Turn a ``"field: problem"`` ValueError raised under ``section`` into the one-line
-    ConfigError of that section's field.
+    """Turn a config's complaint about its own field raised under ``section`` into the
+    one-line ConfigError of that section's field.
 
-    The packages below ``cosim`` (``channels``, ``learners``, the tasks) report a bad field
-    as ``ValueError("field: problem")``, since they cannot import ``ConfigError``; this is
+    The packages below ``cosim`` raise ``FieldError(field, problem)``, which is prefixed
+    with ``section``. A plugin may raise a plain ``ValueError("field: problem")``; this is
     the one place that reads such a message back. With ``all_values`` (validation: every
     ValueError there is a user's mistake) a message of another form becomes the section's
     error too; without it (building: what only building finds, such as an env that will not
@@ -83,6 +66,8 @@ def section_errors(section: str, *, all_values: bool = False) -> Iterator[None]:
     """
     try:
         yield
+    except FieldError as exc:
+        raise _absolute(exc, section) from None
     except ConfigError:
         raise
     except ValueError as exc:
@@ -224,29 +209,6 @@ def _coerce(value: Any, tp: Any, path: str) -> Any:
     raise ConfigError(path, f"unsupported field type {tp!r}")
 
 
-def _check_bounds(value: Any, meta: Mapping[str, Any], path: str) -> None:
-    if isinstance(value, tuple | list):  # bounds and choices apply to each item
-        for k, item in enumerate(value):
-            _check_bounds(item, meta, f"{path}[{k}]")
-        return
-    if "choices" in meta and value not in meta["choices"]:
-        raise ConfigError(
-            path, f"must be one of {', '.join(map(str, meta['choices']))}, got {value!r}"
-        )
-    if not isinstance(value, int | float) or isinstance(value, bool):
-        return
-    if isinstance(value, float) and math.isnan(value):
-        raise ConfigError(path, "must not be NaN")
-    for key, ok, word in (
-        ("ge", lambda v, b: v >= b, ">="),
-        ("gt", lambda v, b: v > b, ">"),
-        ("le", lambda v, b: v <= b, "<="),
-        ("lt", lambda v, b: v < b, "<"),
-    ):
-        if key in meta and not ok(value, meta[key]):
-            raise ConfigError(path, f"must be {word} {meta[key]}, got {value}")
-
-
 def build(cls: type, data: Any, path: str = "") -> Any:
     """Build ``cls`` (a config dataclass, or a registry base picking a subclass by ``kind``)."""
     if isinstance(data, cls) if isinstance(cls, type) else False:
@@ -279,16 +241,26 @@ def build(cls: type, data: Any, path: str = "") -> Any:
         sub = _join(path, name)
         if name in data:
             value = _coerce(data[name], hints[name], sub)
-            _check_bounds(value, f.metadata, sub)
+            try:
+                check_bounds(value, f.metadata, name)
+            except FieldError as exc:
+                raise _absolute(exc, path) from None
             kwargs[name] = value
         elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
             raise ConfigError(sub, "is required")
     try:
         return cls(**kwargs)
+    except FieldError as exc:
+        raise _absolute(exc, path) from None
     except ConfigError:
         raise
     except (ValueError, TypeError) as exc:
         raise _as_config_error(exc, path) from None
+
+
+def _absolute(exc: FieldError, path: str) -> ConfigError:
+    """A config's complaint about its own field, as the error of that field's dotted path."""
+    return ConfigError(_join(path, exc.path) if exc.path != "<root>" else path, exc.problem)
 
 
 def _as_config_error(exc: Exception, path: str) -> ConfigError:

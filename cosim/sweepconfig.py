@@ -10,6 +10,8 @@ import re
 from dataclasses import dataclass, field
 from typing import Any
 
+from channels.fields import FieldError
+
 __all__ = ["ConfigEntry", "SweepConfig"]
 
 _KEY = re.compile(r"[A-Za-z_]\w*(\.[A-Za-z_]\w*)*")
@@ -44,7 +46,7 @@ class ConfigEntry:
 
     def __post_init__(self) -> None:
         if not _sanitise(self.label):
-            raise ValueError(f"label: must contain a letter or digit, got {self.label!r}")
+            raise FieldError("label", f"must contain a letter or digit, got {self.label!r}")
         for key in self.set:
             _check_key(key, f"set.{key}")
 
@@ -65,12 +67,12 @@ class SweepConfig:
 
     def __post_init__(self) -> None:
         if not self.seeds:
-            raise ValueError("seeds: must list at least one seed")
+            raise FieldError("seeds", "must list at least one seed")
         for k, s in enumerate(self.seeds):
             if s < 0:
                 raise ValueError(f"seeds[{k}]: must be >= 0, got {s}")
         if len(set(self.seeds)) != len(self.seeds):
-            raise ValueError("seeds: each seed may appear once")
+            raise FieldError("seeds", "each seed may appear once")
         for key, values in self.grid.items():
             _check_key(key, f"grid.{key}")
             if not values:

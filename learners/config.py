@@ -1,10 +1,10 @@
 """Typed, frozen configuration classes for the learners.
 
-Every field carries ``metadata["doc"]`` (a one-line meaning) and optionally numeric bounds
-(``"ge"``, ``"gt"``, ``"le"``, ``"lt"``; for ``tuple[int, ...]`` fields they apply to each
-element) and ``"choices"`` for strings. ``__post_init__`` checks types, bounds and choices
-generically, then runs the class's cross-field ``_check``. Every problem is reported as
-``ValueError("<field_name>: <problem>")`` so a loader can prefix the dotted path.
+Declared with the project's config kit (:mod:`channels.fields`): every field has a one-line
+doc and optional bounds or choices; :class:`~channels.fields.ConfigBase` checks types,
+bounds and choices, then the class's cross-field ``_check``, and every problem is a
+:class:`~channels.fields.FieldError` naming the field, which the scenario loader prefixes
+with its dotted path.
 
 Only simple field types are used (int, float, bool, str, ``tuple[int, ...]``,
 ``tuple[float, ...]``, nested config
@@ -17,10 +17,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import types
-import typing
-from dataclasses import MISSING, dataclass
+from dataclasses import dataclass
 from typing import Any, ClassVar
+
+from channels.fields import ConfigBase, FieldError, meta, param, register
 
 __all__ = [
     "ActorCriticConfig",
@@ -32,121 +32,6 @@ __all__ = [
     "meta",
     "param",
 ]
-
-_META_KEYS = frozenset({"doc", "ge", "gt", "le", "lt", "choices"})
-
-
-def meta(doc: str, **bounds: Any) -> dict[str, Any]:
-    """Field metadata in the project's conventions: a mandatory one-line ``doc`` plus
-    optional ``ge``/``gt``/``le``/``lt`` bounds and ``choices``."""
-    unknown = set(bounds) - _META_KEYS
-    if unknown:
-        raise TypeError(f"unknown field metadata keys: {sorted(unknown)}")
-    return {"doc": doc, **bounds}
-
-
-def param(default: Any = MISSING, *, doc: str, **bounds: Any) -> Any:
-    """A dataclass field with an immutable default and the project's metadata."""
-    return dataclasses.field(default=default, metadata=meta(doc, **bounds))
-
-
-def _unwrap_optional(tp: Any) -> tuple[Any, bool]:
-    """Return (inner type, is_optional) for ``X | None`` / ``Optional[X]``."""
-    origin = typing.get_origin(tp)
-    if origin is typing.Union or origin is types.UnionType:
-        args = [a for a in typing.get_args(tp) if a is not type(None)]
-        if len(args) != 1:
-            raise TypeError(f"unsupported union type {tp!r}")
-        return args[0], True
-    return tp, False
-
-
-def _describe(value: Any) -> str:
-    return f"{type(value).__name__} {value!r}"
-
-
-def _coerce(name: str, value: Any, tp: Any) -> Any:
-    """Check ``value`` against the declared type ``tp``; return it (lightly normalised)."""
-    inner, optional = _unwrap_optional(tp)
-    if value is None:
-        if optional:
-            return None
-        raise ValueError(f"{name}: must not be None")
-    if inner is bool:
-        if not isinstance(value, bool):
-            raise ValueError(f"{name}: expected bool, got {_describe(value)}")
-        return value
-    if inner is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ValueError(f"{name}: expected int, got {_describe(value)}")
-        return value
-    if inner is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ValueError(f"{name}: expected float, got {_describe(value)}")
-        value = float(value)
-        if not math.isfinite(value):
-            raise ValueError(f"{name}: must be finite, got {value!r}")
-        return value
-    if inner is str:
-        if not isinstance(value, str):
-            raise ValueError(f"{name}: expected str, got {_describe(value)}")
-        return value
-    if typing.get_origin(inner) is tuple:
-        args = typing.get_args(inner)
-        if len(args) != 2 or args[1] is not Ellipsis or args[0] not in (int, float):
-            raise TypeError(f"{name}: only tuple[int | float, ...] is supported, not {inner!r}")
-        elem = args[0].__name__
-        if not isinstance(value, (tuple, list)):
-            raise ValueError(f"{name}: expected a sequence of {elem}, got {_describe(value)}")
-        for v in value:
-            ok = isinstance(v, int) if args[0] is int else isinstance(v, (int, float))
-            if isinstance(v, bool) or not ok:
-                raise ValueError(
-                    f"{name}: expected a sequence of {elem}, got element {_describe(v)}"
-                )
-            if args[0] is float and not math.isfinite(v):
-                raise ValueError(f"{name}: elements must be finite, got {v!r}")
-        return tuple(value) if args[0] is int else tuple(float(v) for v in value)
-    if isinstance(inner, type) and dataclasses.is_dataclass(inner):
-        if isinstance(value, inner):
-            return value
-        if isinstance(value, dict):
-            return inner(**value)
-        raise ValueError(f"{name}: expected {inner.__name__}, got {_describe(value)}")
-    raise TypeError(f"{name}: unsupported field type {tp!r}")
-
-
-def _check_bounds(name: str, value: Any, md: typing.Mapping[str, Any]) -> None:
-    values = value if isinstance(value, tuple) else (value,)
-    for v in values:
-        if isinstance(v, (int, float)) and not isinstance(v, bool):
-            if "ge" in md and not v >= md["ge"]:
-                raise ValueError(f"{name}: must be >= {md['ge']}, got {v!r}")
-            if "gt" in md and not v > md["gt"]:
-                raise ValueError(f"{name}: must be > {md['gt']}, got {v!r}")
-            if "le" in md and not v <= md["le"]:
-                raise ValueError(f"{name}: must be <= {md['le']}, got {v!r}")
-            if "lt" in md and not v < md["lt"]:
-                raise ValueError(f"{name}: must be < {md['lt']}, got {v!r}")
-    if "choices" in md and value not in md["choices"]:
-        raise ValueError(f"{name}: must be one of {list(md['choices'])}, got {value!r}")
-
-
-@dataclass(frozen=True)
-class ConfigBase:
-    """Validation shared by all config dataclasses (types, bounds, choices, then ``_check``)."""
-
-    def __post_init__(self) -> None:
-        hints = typing.get_type_hints(type(self))
-        for f in dataclasses.fields(self):
-            value = _coerce(f.name, getattr(self, f.name), hints[f.name])
-            object.__setattr__(self, f.name, value)
-            if value is not None:
-                _check_bounds(f.name, value, f.metadata)
-        self._check()
-
-    def _check(self) -> None:
-        """Cross-field checks; override and raise ``ValueError("<field>: <problem>")``."""
 
 
 @dataclass(frozen=True)
@@ -242,25 +127,9 @@ class ExplorationConfig(ConfigBase):
 
     def _check(self) -> None:
         if self.sigma_min > self.sigma:
-            raise ValueError(f"sigma_min: must be <= sigma ({self.sigma}), got {self.sigma_min}")
+            raise FieldError("sigma_min", f"must be <= sigma ({self.sigma}), got {self.sigma_min}")
         if self.kind == "ou" and self.theta * self.dt >= 2.0:
-            raise ValueError("theta: theta*dt must be < 2 or the discrete OU process diverges")
-
-
-def register(registry: dict[Any, type], key: Any, cls: type, field: str = "KIND") -> None:
-    """Put ``cls`` under ``key``; refuse a key another definition holds (TypeError naming
-    both). The registry rule of every kind in the project (``channels.registry.register``
-    is the channel side's copy: ``learners`` may not import ``channels``). Registering the
-    same class again (a module reloaded) is allowed."""
-    other = registry.get(key)
-    name = f"{cls.__module__}.{cls.__qualname__}"
-    if other is not None and f"{other.__module__}.{other.__qualname__}" != name:
-        shown = key.__name__ if isinstance(key, type) else repr(key)
-        raise TypeError(
-            f"{field}: {shown} is already registered by "
-            f"{other.__module__}.{other.__qualname__}; {name} defines it again"
-        )
-    registry[key] = cls
+            raise FieldError("theta", "theta*dt must be < 2 or the discrete OU process diverges")
 
 
 @dataclass(frozen=True)
@@ -324,23 +193,23 @@ class ActorCriticConfig(LearnerConfig):
 
     def _check(self) -> None:
         if self.batch_size > self.replay_capacity:
-            raise ValueError(
-                f"batch_size: must be <= replay_capacity ({self.replay_capacity}), "
-                f"got {self.batch_size}"
+            raise FieldError(
+                "batch_size",
+                f"must be <= replay_capacity ({self.replay_capacity}), got {self.batch_size}",
             )
         if self.learning_starts < self.batch_size:
-            raise ValueError(
-                f"learning_starts: must be >= batch_size ({self.batch_size}), "
-                f"got {self.learning_starts}"
+            raise FieldError(
+                "learning_starts",
+                f"must be >= batch_size ({self.batch_size}), got {self.learning_starts}",
             )
         if self.learning_starts > self.replay_capacity:
-            raise ValueError(
-                f"learning_starts: must be <= replay_capacity ({self.replay_capacity}), "
-                f"got {self.learning_starts}"
+            raise FieldError(
+                "learning_starts",
+                f"must be <= replay_capacity ({self.replay_capacity}), got {self.learning_starts}",
             )
         cols = self.critic_state_columns
         if cols is not None:
             if not cols:
-                raise ValueError("critic_state_columns: must not be empty (use None for all)")
+                raise FieldError("critic_state_columns", "must not be empty (use None for all)")
             if len(set(cols)) != len(cols):
-                raise ValueError("critic_state_columns: contains duplicates")
+                raise FieldError("critic_state_columns", "contains duplicates")

@@ -26,6 +26,8 @@ from typing import ClassVar
 
 import numpy as np
 
+from channels.fields import FieldError
+
 from .config import LearnerConfig, param
 from .random_learner import FixedPolicyLearners
 
@@ -57,7 +59,7 @@ class ScriptedConfig(LearnerConfig):
 
     def _check(self) -> None:
         if not self.action:
-            raise ValueError("action: needs at least one number")
+            raise FieldError("action", "needs at least one number")
 
 
 class ScriptedLearners(FixedPolicyLearners):
@@ -71,19 +73,20 @@ class ScriptedLearners(FixedPolicyLearners):
         super().__init__(cfg, obs_dims, act_dims, seed)
         self.cfg: ScriptedConfig = cfg
         if cfg.policy == "constant" and len(cfg.action) < self.max_act:
-            raise ValueError(
-                f"action: has {len(cfg.action)} numbers but an agent acts in {self.max_act}"
+            raise FieldError(
+                "action", f"has {len(cfg.action)} numbers but an agent acts in {self.max_act}"
             )
         if cfg.policy == "nearest_landmark":
             need = cfg.landmark_offset + 2 * cfg.n_landmarks
             if min(self.obs_dims) < need:
-                raise ValueError(
-                    f"n_landmarks: {cfg.n_landmarks} landmarks from column "
+                raise FieldError(
+                    "n_landmarks",
+                    f"{cfg.n_landmarks} landmarks from column "
                     f"{cfg.landmark_offset} need {need} state numbers, an agent has "
-                    f"{min(self.obs_dims)}"
+                    f"{min(self.obs_dims)}",
                 )
             if min(self.act_dims) < 2:
-                raise ValueError("policy: nearest_landmark needs 2 action numbers per agent")
+                raise FieldError("policy", "nearest_landmark needs 2 action numbers per agent")
         self._constant = np.asarray(cfg.action, dtype=np.float32)
 
     def act(self, local_states: Sequence[np.ndarray], explore: bool) -> list[np.ndarray]:

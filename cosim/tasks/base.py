@@ -9,14 +9,13 @@ exploration noise leaves that range.
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, ClassVar, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
-from channels.registry import register
+from channels.fields import ConfigBase, param, register
 
 __all__ = [
     "StepResult",
@@ -26,13 +25,6 @@ __all__ = [
     "check_actions",
     "param",
 ]
-
-_BOUNDS = {
-    "ge": (lambda v, b: v >= b, ">="),
-    "gt": (lambda v, b: v > b, ">"),
-    "le": (lambda v, b: v <= b, "<="),
-    "lt": (lambda v, b: v < b, "<"),
-}
 
 
 @dataclass(frozen=True)
@@ -96,43 +88,13 @@ class Task(Protocol):
         ...
 
 
-def param(default: Any, *, doc: str, **meta: Any) -> Any:
-    """A config field with an immutable default, its one-line doc and bounds/choices metadata.
-
-    Recognised metadata keys: "ge", "gt", "le", "lt" (numeric bounds) and "choices" (allowed
-    strings; for a tuple[str, ...] field, allowed elements).
-    """
-    unknown = set(meta) - set(_BOUNDS) - {"choices"}
-    if unknown:
-        raise TypeError(f"param: unknown metadata keys {sorted(unknown)}")
-    return field(default=default, metadata={"doc": doc, **meta})
-
-
-def _check_metadata(cfg: object) -> None:
-    """Enforce the bounds/choices declared in field metadata (also for configs built in code)."""
-    for f in dataclasses.fields(cfg):  # type: ignore[arg-type]
-        value = getattr(cfg, f.name)
-        if value is None:
-            continue
-        choices = f.metadata.get("choices")
-        if choices is not None:
-            items = value if isinstance(value, tuple) else (value,)
-            bad = [v for v in items if v not in choices]
-            if bad:
-                raise ValueError(f"{f.name}: {bad[0]!r} is not one of {tuple(choices)}")
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            continue
-        for key, (ok, symbol) in _BOUNDS.items():
-            if key in f.metadata and not ok(value, f.metadata[key]):
-                raise ValueError(f"{f.name}: must be {symbol} {f.metadata[key]}, got {value}")
-
-
 @dataclass(frozen=True)
-class TaskConfig:
+class TaskConfig(ConfigBase):
     """Base of all task configs; subclasses set KIND and register themselves.
 
     `TaskConfig.registry[kind]` is the config class for a YAML `kind:` key. Subclasses are
-    frozen dataclasses whose `__post_init__` calls `super().__post_init__()` first.
+    frozen dataclasses of the config kit (:mod:`channels.fields`): fields declared with
+    `param`, cross-field rules in `_check`.
     """
 
     KIND: ClassVar[str] = ""
@@ -144,9 +106,6 @@ class TaskConfig:
         if not kind:
             return
         register(TaskConfig.registry, kind, cls)
-
-    def __post_init__(self) -> None:
-        _check_metadata(self)
 
     def build(self) -> Task:
         """Construct the task this config describes."""

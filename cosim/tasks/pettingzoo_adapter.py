@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from channels.fields import FieldError
 from cosim.tasks.base import StepResult, TaskConfig, TaskSpec, check_actions, param
 
 __all__ = ["PettingZooConfig", "PettingZooTask"]
@@ -55,10 +56,9 @@ class PettingZooConfig(TaskConfig):
         None, doc="steps per episode; None takes the env's max_cycles", ge=1
     )
 
-    def __post_init__(self) -> None:
-        super().__post_init__()
+    def _check(self) -> None:
         if not self.env or self.env.startswith(".") or self.env.endswith("."):
-            raise ValueError(f"env: {self.env!r} is not a dotted module name")
+            raise FieldError("env", f"{self.env!r} is not a dotted module name")
 
     def build(self) -> PettingZooTask:
         return PettingZooTask(self)

@@ -48,6 +48,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from channels.fields import FieldError
 from cosim.tasks.base import StepResult, TaskConfig, TaskSpec, check_actions, param
 
 __all__ = [
@@ -95,14 +96,13 @@ class SpreadConfig(TaskConfig):
         choices=OBS_COMPONENTS,
     )
 
-    def __post_init__(self) -> None:
-        super().__post_init__()
+    def _check(self) -> None:
         if not self.observation:
-            raise ValueError("observation: needs at least one component")
+            raise FieldError("observation", "needs at least one component")
         if len(set(self.observation)) != len(self.observation):
-            raise ValueError(f"observation: repeated component in {self.observation}")
+            raise FieldError("observation", f"repeated component in {self.observation}")
         if self.obs_dim() < 1:
-            raise ValueError(f"observation: {self.observation} is empty for one agent")
+            raise FieldError("observation", f"{self.observation} is empty for one agent")
 
     def _sizes(self) -> dict[str, int]:
         return {

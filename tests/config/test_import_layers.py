@@ -28,7 +28,7 @@ def _imported_by(code: str) -> set[str]:
     ("code", "never"),
     [
         ("import channels", {"torch", "cosim", "learners"}),
-        ("import learners", {"simpy", "cosim", "channels"}),
+        ("import learners", {"simpy", "numba", "cosim"}),
         *[(f"import {m}", {"torch", *RUN_LAYER}) for m in CONFIG_LAYER],
         # validating a network-only scenario needs neither torch nor the run code
         (
@@ -42,6 +42,18 @@ def _imported_by(code: str) -> set[str]:
 def test_layers_import_one_way(code: str, never: set[str]) -> None:
     got = _imported_by(code)
     assert not {m for m in got if m in never or m.split(".")[0] in never}
+
+
+def test_learners_use_only_the_config_kit_of_channels() -> None:
+    """``learners`` shares the config kit (``channels.fields``) and nothing else of
+    ``channels``: the package's names load lazily, so the network code stays out."""
+    got = _imported_by("import learners")
+    assert {m for m in got if m.split(".")[0] == "channels"} == {"channels", "channels.fields"}
+
+
+def test_the_config_kit_imports_only_the_standard_library() -> None:
+    got = _imported_by("import channels.fields")
+    assert not {m for m in got if m.split(".")[0] in ("numpy", "simpy", "yaml", "torch")}
 
 
 def _static_imports(path: Path, package: str) -> set[str]:

@@ -96,7 +96,7 @@ def test_configs_are_frozen() -> None:
     ],
 )
 def test_invalid_values_name_the_field(kwargs: dict, field: str) -> None:
-    with pytest.raises(ValueError, match=rf"^{field}: "):
+    with pytest.raises(ValueError, match=rf"^{field}(\[\d+\])?: "):
         ThreeDpgConfig(**kwargs)
 
 
@@ -117,7 +117,7 @@ def test_invalid_values_name_the_field(kwargs: dict, field: str) -> None:
     ],
 )
 def test_invalid_sub_configs_name_the_field(cls: type, kwargs: dict, field: str) -> None:
-    with pytest.raises(ValueError, match=rf"^{field}: "):
+    with pytest.raises(ValueError, match=rf"^{field}(\[\d+\])?: "):
         cls(**kwargs)
 
 

@@ -58,7 +58,7 @@ def test_metadata_bounds_and_choices_are_enforced() -> None:
         Probe(x=0)
     with pytest.raises(ValueError, match=r"^x: must be < 5, got 5$"):
         Probe(x=5)
-    with pytest.raises(ValueError, match=r"^mode: 'c' is not one of"):
+    with pytest.raises(ValueError, match=r"^mode: must be one of a, b, got 'c'$"):
         Probe(mode="c")
 
 

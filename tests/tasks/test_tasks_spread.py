@@ -228,7 +228,7 @@ def test_same_seed_same_trajectory() -> None:
     ],
 )
 def test_bad_config_names_the_field(kwargs: dict, field: str) -> None:
-    with pytest.raises(ValueError, match=rf"^{field}: "):
+    with pytest.raises(ValueError, match=rf"^{field}(\[\d+\])?: "):
         SpreadConfig(**kwargs)
 
 
