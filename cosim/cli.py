@@ -1,4 +1,4 @@
-"""Command line: ``cosim run | validate | check | bench | sweep | report | diagnose``.
+"""Command line: ``cosim run | validate | check | bench | sweep | report | pack | diagnose``.
 
 User mistakes (bad scenario fields, missing files, a directory that is not a run) print
 one line ``error: <field>: <problem>`` and exit with code 2, without a traceback.
@@ -195,12 +195,23 @@ def cmd_report(args: argparse.Namespace) -> int:
         if getattr(args, name) < 0:
             raise ConfigError("--" + name.replace("_", "-"), "must be >= 0")
     out = write_report(
-        Path(args.dir),
+        [Path(d) for d in args.dir],
         Path(args.out) if args.out else None,
         baseline_episodes=args.baseline_episodes,
         eval_episodes=args.eval_episodes,
     )
     print(f"report in {out}/", file=sys.stderr)
+    return 0
+
+
+def cmd_pack(args: argparse.Namespace) -> int:
+    from cosim.pack import pack_sweep
+
+    if args.eval_episodes < 0:
+        raise ConfigError("--eval-episodes", "must be >= 0")
+    say = None if args.quiet else (lambda line: print(line, file=sys.stderr))
+    n = pack_sweep(Path(args.dir), Path(args.dest), eval_episodes=args.eval_episodes, progress=say)
+    print(f"packed {n} runs into {args.dest}/", file=sys.stderr)
     return 0
 
 
@@ -304,8 +315,10 @@ def parser() -> argparse.ArgumentParser:
     sp.set_defaults(func=cmd_sweep)
 
     sp = sub.add_parser("report", help="figures and tables for a run or a sweep directory")
-    sp.add_argument("dir")
-    sp.add_argument("--out", help="where to write (default: DIR/report)")
+    sp.add_argument(
+        "dir", nargs="+", help="a run or sweep directory, or several parts of one sweep"
+    )
+    sp.add_argument("--out", help="where to write (default: DIR/report; required for several)")
     sp.add_argument(
         "--baseline-episodes",
         type=int,
@@ -319,6 +332,20 @@ def parser() -> argparse.ArgumentParser:
         help="evaluate every run's final learners on this many noise-free episodes (0: off)",
     )
     sp.set_defaults(func=cmd_report)
+
+    sp = sub.add_parser(
+        "pack", help="copy a sweep's finished runs without learners and deliveries, to keep"
+    )
+    sp.add_argument("dir", help="the sweep directory")
+    sp.add_argument("dest", help="a new directory for the packed sweep")
+    sp.add_argument(
+        "--eval-episodes",
+        type=int,
+        default=0,
+        help="evaluate each run's final learners on this many episodes first, and keep it",
+    )
+    sp.add_argument("--quiet", action="store_true", help="no per-run lines")
+    sp.set_defaults(func=cmd_pack)
 
     sp = sub.add_parser(
         "diagnose", help="reward factors, action geometry and critic of spread-task learners"

@@ -19,7 +19,7 @@ band across its seeds.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
@@ -32,7 +32,7 @@ import yaml
 from cosim.analytics import aoi_by_hops, expand, flooding_reference, pair_hops
 from cosim.configload import ConfigError
 from cosim.outputs import write_text
-from cosim.results import Sweep, age_counts, age_stats, ccdf_from_counts, load, lookup
+from cosim.results import Sweep, age_counts, age_stats, ccdf_from_counts, load_parts, lookup
 from cosim.variance import speed_table, variance_table
 
 AGENT = 0
@@ -147,7 +147,7 @@ def gather_posthoc(sw: Sweep, episodes: int) -> pd.Series:
     """Per run: its final learners' noise-free reward on the baselines' episodes."""
     out = {}
     for e, run in sw.runs():
-        if run.files.learners.is_file():
+        if run.files.learners.is_file() or run.evaluation(episodes) is not None:
             out[e.id] = run.evaluate(episodes)
     return pd.Series(out, dtype=float)
 
@@ -510,32 +510,36 @@ FIGURES: list[tuple[str, str, Callable[[Data, Path], str]]] = [
 
 # ---------------------------------------------------------------------------- the report
 def write_report(
-    path: Path,
+    path: Path | Sequence[Path],
     out: Path | None = None,
     *,
     baseline_episodes: int = 0,
     eval_episodes: int = 0,
 ) -> Path:
-    """Figures, report.md, summary.csv and runs.csv for the run or sweep at ``path``;
-    ``baseline_episodes`` > 0 scores the baselines on that many episodes,
-    ``eval_episodes`` > 0 evaluates every run's final learners on as many."""
-    res = load(path)
-    sw = res if isinstance(res, Sweep) else Sweep.of_run(res)
+    """Figures, report.md, summary.csv and runs.csv for the run or sweep at ``path`` (or
+    the parts of one sweep at several paths, read as one: :func:`cosim.results.load_parts`;
+    then ``out`` is required); ``baseline_episodes`` > 0 scores the baselines on that many
+    episodes, ``eval_episodes`` > 0 evaluates every run's final learners on as many."""
+    paths = [Path(path)] if isinstance(path, str | Path) else [Path(p) for p in path]
+    if len(paths) > 1 and out is None:
+        raise ConfigError("--out", "is required when the report reads several directories")
+    sw = load_parts(paths)
+    where = ", ".join(map(str, paths))
     d = gather(sw)
     if d.runs.empty:
-        raise ConfigError(str(path), "has no finished runs yet")
+        raise ConfigError(where, "has no finished runs yet")
     if baseline_episodes > 0 and not d.epochs.empty:
         d.baselines = gather_baselines(sw, baseline_episodes)
     if eval_episodes > 0:
         d.posthoc = gather_posthoc(sw, eval_episodes)
         if not d.posthoc.empty:
             d.runs["posthoc_eval_reward"] = d.runs["run"].map(d.posthoc)
-    out = Path(out) if out is not None else Path(path) / "report"
+    out = Path(out) if out is not None else paths[0] / "report"
     out.mkdir(parents=True, exist_ok=True)
     table = summary_table(d)
     write_text(out / "summary.csv", table.to_csv(index=False))
     write_text(out / "runs.csv", d.runs.to_csv(index=False))
-    lines = [f"# Report: {path}", ""]
+    lines = [f"# Report: {where}", ""]
     lines.append(
         f"{len(d.runs)} finished runs in {len(d.labels)} configs"
         + (f"; varied: {', '.join(sw.keys)}" if sw.keys else "")

@@ -25,6 +25,8 @@ directory holds ``sweep.json`` and one run directory per run id.
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
 import json
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
@@ -37,6 +39,7 @@ import yaml
 
 from cosim.analytics import segments
 from cosim.configload import ConfigError
+from cosim.outputs import write_json
 from cosim.rundir import SUMMARY, RunDir, SweepDir
 from cosim.scenario import upgrade_stored
 
@@ -124,18 +127,54 @@ class Run:
     def evaluate(self, episodes: int, seed: int = 0) -> float:
         """Mean per-step reward of the trained learners over ``episodes`` noise-free
         episodes, on the same episodes the baselines are scored on
-        (:func:`cosim.evaluation.baseline_rng`)."""
+        (:func:`cosim.evaluation.baseline_rng`).
+
+        Kept in ``evaluations.json`` with the digest of the ``learners.pt`` it scored, and
+        read back from there while that file is unchanged (or gone: a packed run)."""
+        known = self.evaluation(episodes, seed)
+        if known is not None:
+            return known
         from cosim.evaluation import baseline_rng, episode_rewards
         from cosim.scenario import scenario_from_dict
         from cosim.tasks import build_task
 
         task = build_task(scenario_from_dict(self.config).task)
         try:
-            return float(
+            reward = float(
                 episode_rewards(task, self.learners(), episodes, baseline_rng(seed)).mean()
             )
         finally:
             task.close()
+        entry = {"episodes": episodes, "seed": seed, "learners_sha256": self._learners_digest()}
+        others = [e for e in self._evaluations() if not _same_evaluation(e, entry)]
+        with contextlib.suppress(OSError):  # read-only results: the figure is still returned
+            write_json(self.files.evaluations, [*others, {**entry, "reward": reward}])
+        return reward
+
+    def evaluation(self, episodes: int, seed: int = 0) -> float | None:
+        """The kept evaluation over ``episodes`` episodes of ``seed``, if any still holds."""
+        want = {"episodes": episodes, "seed": seed}
+        digest = self._learners_digest()
+        for e in self._evaluations():
+            if _same_evaluation(e, want) and (digest is None or e.get("learners_sha256") == digest):
+                return float(e["reward"])
+        return None
+
+    def _evaluations(self) -> list[dict[str, Any]]:
+        if not self.files.evaluations.is_file():
+            return []
+        data = _read_json(self.files.evaluations)
+        return [e for e in data if isinstance(e, dict)] if isinstance(data, list) else []
+
+    def _learners_digest(self) -> str | None:
+        path = self.files.learners
+        if not path.is_file():
+            return None
+        h = hashlib.sha256()
+        with path.open("rb") as fh:
+            for block in iter(lambda: fh.read(1 << 20), b""):
+                h.update(block)
+        return h.hexdigest()
 
     def availability(self) -> list[float]:
         """Fraction of steps whose global tuple is complete, per agent."""
@@ -218,6 +257,38 @@ class Sweep:
         sw.entries = [Entry(".", name, seed, "done")]
         sw._runs = {".": run}
         return sw
+
+    @classmethod
+    def combine(cls, sweeps: Sequence[Sweep]) -> Sweep:
+        """One sweep of the runs of several, e.g. the seeds of one sweep file run in parts
+        (on several machines, or in several sessions, or a packed part beside a new one).
+
+        A run id may come from one part only, and a label's runs must share one scenario
+        apart from the seed; the first part's path stands for the whole."""
+        if len(sweeps) == 1:
+            return sweeps[0]
+        out = cls.__new__(cls)
+        out.path, out.entries, out._runs = sweeps[0].path, [], {}
+        out.keys = list(dict.fromkeys(k for sw in sweeps for k in sw.keys))
+        where: dict[str, Path] = {}
+        scenario: dict[str, tuple[Path, dict[str, Any]]] = {}
+        for sw in sweeps:
+            for e in sw.entries:
+                if e.id in where:
+                    raise ConfigError(str(sw.path), f"run {e.id} is also in {where[e.id]}")
+                where[e.id] = sw.path
+                out.entries.append(e)
+            for e, run in sw.runs():
+                out._runs[e.id] = run
+                mine = {k: v for k, v in run.config.items() if k != "seed"}
+                first = scenario.setdefault(e.label, (sw.path, mine))
+                if first[1] != mine:
+                    key = _first_difference(first[1], mine)
+                    raise ConfigError(
+                        str(sw.path),
+                        f"config {e.label!r} differs from the one in {first[0]} at {key}",
+                    )
+        return out
 
     @property
     def labels(self) -> list[str]:
@@ -314,6 +385,19 @@ class Sweep:
         return self._tidy([(e, r, r.deliveries(columns)) for e, r in chosen])
 
 
+def _first_difference(a: Any, b: Any, path: str = "") -> str:
+    """The first dotted key at which two configs differ."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        for k in sorted(set(a) | set(b), key=str):
+            if a.get(k) != b.get(k):
+                return _first_difference(a.get(k), b.get(k), f"{path}.{k}" if path else str(k))
+    return path or "<root>"
+
+
+def _same_evaluation(a: dict[str, Any], b: dict[str, Any]) -> bool:
+    return a.get("episodes") == b["episodes"] and a.get("seed") == b["seed"]
+
+
 def _read_json(path: Path) -> Any:
     try:
         return json.loads(path.read_text())
@@ -365,6 +449,14 @@ def load(path: str | Path) -> Run | Sweep:
     return load_sweep(p) if SweepDir(p).index.is_file() else load_run(p)
 
 
+def load_parts(paths: Sequence[str | Path]) -> Sweep:
+    """Several sweep directories (or one run or sweep) as one sweep (:meth:`Sweep.combine`)."""
+    if len(paths) == 1:
+        res = load(paths[0])
+        return res if isinstance(res, Sweep) else Sweep.of_run(res)
+    return Sweep.combine([load_sweep(p) for p in paths])
+
+
 def _not_results(p: Path) -> ConfigError:
     if not p.exists():
         return ConfigError(str(p), "not found")
@@ -379,6 +471,7 @@ __all__ = [
     "age_stats",
     "ccdf_from_counts",
     "load",
+    "load_parts",
     "load_run",
     "load_sweep",
     "lookup",

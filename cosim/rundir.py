@@ -21,6 +21,7 @@ LEARNERS = "learners.pt"
 LEARNING_CHECKPOINT = "checkpoint.pt"
 NETWORK_CHECKPOINT = "checkpoint.npz"
 ERROR = "error.txt"
+EVALUATIONS = "evaluations.json"
 
 RUN_FILES = (CONFIG, DELIVERIES, AOI, EPOCHS, LEARNERS, SUMMARY)
 """What a finished run directory holds (a network-only run has no epochs or learners)."""
@@ -64,6 +65,12 @@ class RunDir:
     @property
     def learners(self) -> Path:
         return self.path / LEARNERS
+
+    @property
+    def evaluations(self) -> Path:
+        """Post-hoc evaluations of the final learners, kept so that a report need not
+        evaluate again, and so that a packed run (no ``learners.pt``) still has them."""
+        return self.path / EVALUATIONS
 
     @property
     def error(self) -> Path:
