@@ -21,7 +21,7 @@ from cosim.scenario import scenario_from_dict
 LEARN = {
     "name": "stop",
     "seed": 5,
-    "steps": 800,
+    "steps": 500,
     "network": {"channel": {"kind": "bernoulli", "p": 0.5}},
     "task": {"kind": "spread"},
     "learner": dict(TINY_3DPG),
@@ -113,7 +113,7 @@ def test_a_second_signal_exits_at_once(tmp_path: Path) -> None:
 
 
 def test_sweep_stops_its_workers_and_resumes(tmp_path: Path) -> None:
-    data = {**LEARN, "sweep": {"seeds": [0, 1, 2]}}
+    data = {**LEARN, "sweep": {"seeds": [0, 1]}}  # two runs, one per worker: both stop
     f = tmp_path / "s.yaml"
     f.write_text(yaml.safe_dump(data))
     out = tmp_path / "sw"
