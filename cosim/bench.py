@@ -228,3 +228,77 @@ def bench_memory(quick: bool = False) -> list[dict[str, Any]]:
             with cf.ProcessPoolExecutor(1, mp_context=mp.get_context("spawn")) as ex:
                 lines.append(ex.submit(memory_profile, data).result())
     return lines
+
+
+def _grid_shape(n: int) -> tuple[int, int]:
+    """The squarest rows x cols grid of ``n`` agents (1 x 2 for two)."""
+    rows = max(r for r in range(1, math.isqrt(n) + 1) if n % r == 0)
+    return rows, n // rows
+
+
+def step_scenario(n_agents: int, learner: dict[str, Any], steps: int) -> dict[str, Any]:
+    """A learning run of ``n_agents`` on a grid with flooding at lambda = e^-1: the spread
+    task with as many landmarks, observing the landmarks and the others."""
+    rows, cols = _grid_shape(n_agents)
+    return {
+        "name": f"step-grid{rows}x{cols}",
+        "seed": 0,
+        "steps": steps,
+        "network": {
+            "topology": {"kind": "grid", "n_agents": n_agents, "rows": rows, "cols": cols},
+            "channel": {"kind": "bernoulli", "p": math.exp(-1), "bits_per_slot": 15000},
+            "routing": {"kind": "flooding"},
+        },
+        "task": {
+            "kind": "spread",
+            "n_agents": n_agents,
+            "n_landmarks": n_agents,
+            "coordination": False,
+            "observation": ["landmarks", "others"],
+        },
+        "learner": learner,
+        "train": {"eval_every": 0, "eval_episodes": 1},
+    }
+
+
+def bench_step(n_agents: int, steps: int = 500, train_steps: int = 60) -> dict[str, Any]:
+    """What a learning step costs besides training, against the training itself.
+
+    Runs of :func:`step_scenario`: with 3DPG that never reaches its ``learning_starts``
+    the whole step is the non-training work (its actors acting, the task, the SimPy network
+    with flooding, the lockstep; ``random_ms_per_step``: the same with the ``random``
+    learner). The training step is :func:`learners.bench.train_bench` at the same sizes
+    (the paper's networks). ``nontrain_share``: non-training ms over non-training plus
+    training ms."""
+    from cosim.lockstep import Lockstep
+    from learners.bench import bf16_hardware, cpu_model, train_bench
+
+    def ms_per_step(learner: dict[str, Any]) -> float:
+        ls = Lockstep(scenario_from_dict(step_scenario(n_agents, learner, steps)))
+        t0 = time.perf_counter()
+        ls.run(progress=False)
+        wall = time.perf_counter() - t0
+        if ls.train_time > 0.05 * wall:
+            raise RuntimeError(f"the non-training run trained ({ls.train_time:.2f} s)")
+        return wall / steps * 1e3
+
+    idle = {"kind": "3dpg", "replay_capacity": 20000, "learning_starts": 20000}
+    nontrain = ms_per_step(idle)
+    rand = ms_per_step({"kind": "random"})
+    obs_dim = 2 * n_agents + 2 * (n_agents - 1)
+    train = train_bench(
+        steps=train_steps, warmup=10, n_agents=n_agents, obs_dim=obs_dim, baseline=False
+    )
+    train_ms = float(train["ms_per_step"])
+    rows, cols = _grid_shape(n_agents)
+    return {
+        "case": f"grid {rows}x{cols}, flooding, bernoulli e^-1, spread obs={obs_dim}",
+        "agents": n_agents,
+        "steps": steps,
+        "nontrain_ms_per_step": nontrain,
+        "random_ms_per_step": rand,
+        "train_ms_per_step": train_ms,
+        "nontrain_share": nontrain / (nontrain + train_ms),
+        "cpu": cpu_model(),
+        "bf16_hardware": bf16_hardware(),
+    }

@@ -137,9 +137,15 @@ def cmd_bench(args: argparse.Namespace) -> int:
         for line in bench_network(quick=args.quick):
             print(json.dumps(line), flush=True)
         return 0
+    agents = _counts(args.agents, "--agents")
+    if args.what == "step":
+        from cosim.bench import bench_step
+
+        for n in agents:
+            print(json.dumps(bench_step(n, steps=args.steps)), flush=True)
+        return 0
     from cosim.bench import bench_train
 
-    agents = _counts(args.agents, "--agents")
     threads = _counts(args.threads, "--threads") if args.threads else [None]
     for n in agents:
         for t in threads:
@@ -283,11 +289,17 @@ def parser() -> argparse.ArgumentParser:
     sp.set_defaults(func=cmd_check)
 
     sp = sub.add_parser("bench", help="print speed figures as JSON lines")
-    sp.add_argument("what", choices=("network", "train", "memory"))
-    sp.add_argument("--quick", action="store_true", help="shorter network and memory cases")
-    sp.add_argument("--steps", type=int, default=200, help="timed training steps")
     sp.add_argument(
-        "--agents", default="2", help="agents of the training step, e.g. 2 or 2,8 (paper: 2)"
+        "what",
+        choices=("network", "train", "memory", "step"),
+        help="step: a learning step's non-training work against its training, per --agents",
+    )
+    sp.add_argument("--quick", action="store_true", help="shorter network and memory cases")
+    sp.add_argument(
+        "--steps", type=int, default=200, help="timed training (or, for step, run) steps"
+    )
+    sp.add_argument(
+        "--agents", default="2", help="agents, e.g. 2 or 2,8 (paper: 2); for step e.g. 2,8,16"
     )
     sp.add_argument(
         "--threads", help="torch threads of the training step, e.g. 1 or 1,2 (default: as set)"

@@ -88,3 +88,18 @@ def test_a_stop_request_at_the_last_step_lets_the_run_finish(tmp_path: Path) -> 
     run = Scripted(stop_request_at=30)
     drive(run, 30, "t", progress=False, stop_path=tmp_path / "ck")
     assert run.log[-1] == "finish"
+
+
+def test_bench_step_splits_a_learning_step_into_training_and_the_rest() -> None:
+    from cosim.bench import _grid_shape, bench_step, step_scenario
+    from cosim.scenario import scenario_from_dict
+
+    assert [_grid_shape(n) for n in (2, 8, 16, 7)] == [(1, 2), (2, 4), (4, 4), (1, 7)]
+    sc = scenario_from_dict(step_scenario(8, {"kind": "random"}, 50))
+    assert sc.network.topology.kind == "grid" and sc.task.n_landmarks == 8
+    line = bench_step(2, steps=30, train_steps=10)
+    assert line["nontrain_ms_per_step"] > 0 and line["train_ms_per_step"] > 0
+    share = line["nontrain_ms_per_step"] / (
+        line["nontrain_ms_per_step"] + line["train_ms_per_step"]
+    )
+    assert line["nontrain_share"] == share and 0 < share < 1
