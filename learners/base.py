@@ -15,7 +15,9 @@ from typing import Any, ClassVar
 import numpy as np
 import torch
 
-from .config import LearnerConfig, register
+from channels.fields import register
+
+from .config import LearnerConfig
 from .replay import BatchedReplay
 
 __all__ = ["Learners", "derive_seed"]
