@@ -200,11 +200,14 @@ def cmd_report(args: argparse.Namespace) -> int:
     for name in ("baseline_episodes", "eval_episodes"):
         if getattr(args, name) < 0:
             raise ConfigError("--" + name.replace("_", "-"), "must be >= 0")
+    if args.workers < 1:
+        raise ConfigError("--workers", "must be >= 1")
     out = write_report(
         [Path(d) for d in args.dir],
         Path(args.out) if args.out else None,
         baseline_episodes=args.baseline_episodes,
         eval_episodes=args.eval_episodes,
+        workers=args.workers,
     )
     print(f"report in {out}/", file=sys.stderr)
     return 0
@@ -215,8 +218,16 @@ def cmd_pack(args: argparse.Namespace) -> int:
 
     if args.eval_episodes < 0:
         raise ConfigError("--eval-episodes", "must be >= 0")
+    if args.workers < 1:
+        raise ConfigError("--workers", "must be >= 1")
     say = None if args.quiet else (lambda line: print(line, file=sys.stderr))
-    n = pack_sweep(Path(args.dir), Path(args.dest), eval_episodes=args.eval_episodes, progress=say)
+    n = pack_sweep(
+        Path(args.dir),
+        Path(args.dest),
+        eval_episodes=args.eval_episodes,
+        workers=args.workers,
+        progress=say,
+    )
     print(f"packed {n} runs into {args.dest}/", file=sys.stderr)
     return 0
 
@@ -343,6 +354,7 @@ def parser() -> argparse.ArgumentParser:
         default=0,
         help="evaluate every run's final learners on this many noise-free episodes (0: off)",
     )
+    sp.add_argument("--workers", type=int, default=1, help="processes for the evaluations")
     sp.set_defaults(func=cmd_report)
 
     sp = sub.add_parser(
@@ -356,7 +368,8 @@ def parser() -> argparse.ArgumentParser:
         default=0,
         help="evaluate each run's final learners on this many episodes first, and keep it",
     )
-    sp.add_argument("--quiet", action="store_true", help="no per-run lines")
+    sp.add_argument("--workers", type=int, default=1, help="processes for the evaluations")
+    sp.add_argument("--quiet", action="store_true", help="no progress lines")
     sp.set_defaults(func=cmd_pack)
 
     sp = sub.add_parser(

@@ -22,7 +22,7 @@ from pathlib import Path
 
 from cosim.configload import ConfigError
 from cosim.outputs import write_json
-from cosim.results import load_sweep
+from cosim.results import evaluate_runs, load_sweep
 from cosim.rundir import AOI, CONFIG, EPOCHS, EVALUATIONS, SUMMARY, SweepDir
 
 __all__ = ["KEPT", "pack_sweep"]
@@ -36,20 +36,22 @@ def pack_sweep(
     dest: Path,
     *,
     eval_episodes: int = 0,
+    workers: int = 1,
     progress: Callable[[str], None] | None = None,
 ) -> int:
-    """Pack the finished runs of the sweep at ``src`` into ``dest``; the number packed."""
+    """Pack the finished runs of the sweep at ``src`` into ``dest`` (evaluating them first
+    in ``workers`` processes); the number packed."""
     sw = load_sweep(src)
     if dest.exists():
         raise ConfigError(str(dest), "already exists; pack into a new directory")
     runs = list(sw.runs())
     if not runs:
         raise ConfigError(str(src), "has no finished runs to pack")
-    for k, (e, run) in enumerate(runs):
-        if eval_episodes > 0 and run.files.learners.is_file():
-            run.evaluate(eval_episodes)
+    if eval_episodes > 0:
+        learned = [run for _, run in runs if run.files.learners.is_file()]
+        evaluate_runs(learned, eval_episodes, workers)
         if progress is not None:
-            progress(f"[{k + 1}/{len(runs)}] {e.id}")
+            progress(f"evaluated {len(learned)} runs on {eval_episodes} episodes")
     dest.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{dest.name}.", dir=dest.parent))
     try:

@@ -32,7 +32,15 @@ import yaml
 from cosim.analytics import aoi_by_hops, expand, flooding_reference, pair_hops
 from cosim.configload import ConfigError
 from cosim.outputs import write_text
-from cosim.results import Sweep, age_counts, age_stats, ccdf_from_counts, load_parts, lookup
+from cosim.results import (
+    Sweep,
+    age_counts,
+    age_stats,
+    ccdf_from_counts,
+    evaluate_runs,
+    load_parts,
+    lookup,
+)
 from cosim.variance import speed_table, variance_table
 
 AGENT = 0
@@ -143,13 +151,15 @@ def gather_baselines(sw: Sweep, episodes: int) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def gather_posthoc(sw: Sweep, episodes: int) -> pd.Series:
+def gather_posthoc(sw: Sweep, episodes: int, workers: int = 1) -> pd.Series:
     """Per run: its final learners' noise-free reward on the baselines' episodes."""
-    out = {}
-    for e, run in sw.runs():
-        if run.files.learners.is_file() or run.evaluation(episodes) is not None:
-            out[e.id] = run.evaluate(episodes)
-    return pd.Series(out, dtype=float)
+    chosen = [
+        (e.id, run)
+        for e, run in sw.runs()
+        if run.files.learners.is_file() or run.evaluation(episodes) is not None
+    ]
+    rewards = evaluate_runs([run for _, run in chosen], episodes, workers)
+    return pd.Series(dict(zip([i for i, _ in chosen], rewards, strict=True)), dtype=float)
 
 
 # ---------------------------------------------------------------------------- the table
@@ -515,11 +525,13 @@ def write_report(
     *,
     baseline_episodes: int = 0,
     eval_episodes: int = 0,
+    workers: int = 1,
 ) -> Path:
     """Figures, report.md, summary.csv and runs.csv for the run or sweep at ``path`` (or
     the parts of one sweep at several paths, read as one: :func:`cosim.results.load_parts`;
     then ``out`` is required); ``baseline_episodes`` > 0 scores the baselines on that many
-    episodes, ``eval_episodes`` > 0 evaluates every run's final learners on as many."""
+    episodes, ``eval_episodes`` > 0 evaluates every run's final learners on as many (in
+    ``workers`` processes)."""
     paths = [Path(path)] if isinstance(path, str | Path) else [Path(p) for p in path]
     if len(paths) > 1 and out is None:
         raise ConfigError("--out", "is required when the report reads several directories")
@@ -531,7 +543,7 @@ def write_report(
     if baseline_episodes > 0 and not d.epochs.empty:
         d.baselines = gather_baselines(sw, baseline_episodes)
     if eval_episodes > 0:
-        d.posthoc = gather_posthoc(sw, eval_episodes)
+        d.posthoc = gather_posthoc(sw, eval_episodes, workers)
         if not d.posthoc.empty:
             d.runs["posthoc_eval_reward"] = d.runs["run"].map(d.posthoc)
     out = Path(out) if out is not None else paths[0] / "report"

@@ -385,6 +385,34 @@ class Sweep:
         return self._tidy([(e, r, r.deliveries(columns)) for e, r in chosen])
 
 
+def _evaluate_at(path: str, episodes: int) -> float:
+    """One run's post-hoc evaluation in a worker process (one torch thread)."""
+    import torch
+
+    torch.set_num_threads(1)
+    return load_run(path).evaluate(episodes)
+
+
+def evaluate_runs(runs: Sequence[Run], episodes: int, workers: int = 1) -> list[float]:
+    """:meth:`Run.evaluate` of every run, in ``workers`` processes when > 1 (each keeps its
+    figure in the run's ``evaluations.json``; kept ones are read back, not recomputed)."""
+    todo = [k for k, r in enumerate(runs) if r.evaluation(episodes) is None]
+    out = [r.evaluation(episodes) for r in runs]
+    if workers > 1 and len(todo) > 1:
+        import concurrent.futures as cf
+        import multiprocessing
+
+        ctx = multiprocessing.get_context("spawn")
+        with cf.ProcessPoolExecutor(min(workers, len(todo)), mp_context=ctx) as ex:
+            done = ex.map(_evaluate_at, [str(runs[k].path) for k in todo], [episodes] * len(todo))
+            for k, reward in zip(todo, done, strict=True):
+                out[k] = reward
+    else:
+        for k in todo:
+            out[k] = runs[k].evaluate(episodes)
+    return [float(v) for v in out if v is not None]
+
+
 def _first_difference(a: Any, b: Any, path: str = "") -> str:
     """The first dotted key at which two configs differ."""
     if isinstance(a, dict) and isinstance(b, dict):
@@ -470,6 +498,7 @@ __all__ = [
     "age_counts",
     "age_stats",
     "ccdf_from_counts",
+    "evaluate_runs",
     "load",
     "load_parts",
     "load_run",

@@ -59,7 +59,7 @@ def test_a_packed_part_beside_a_new_part_reports_like_the_whole_sweep(
     parts: dict[str, Path],
 ) -> None:
     packed = parts["root"] / "a_packed"
-    assert pack_sweep(parts["a"], packed, eval_episodes=3) == 4
+    assert pack_sweep(parts["a"], packed, eval_episodes=3, workers=2) == 4  # 2 processes
     for run in packed.glob("*/seed_*"):
         assert sorted(p.name for p in run.iterdir()) == sorted(KEPT)
     whole = write_report(parts["whole"], parts["root"] / "rw", eval_episodes=3)
