@@ -60,6 +60,10 @@ class ConfigError(ValueError):
         self.problem = text if len(text) <= _MAX_TEXT else text[: _MAX_TEXT - 5] + " ..."
         super().__init__(f"{self.path}: {self.problem}")
 
+    def __reduce__(self) -> tuple[Any, tuple[str, str]]:
+        """Rebuilt from (path, problem), so the error crosses process boundaries intact."""
+        return type(self), (self.path, self.problem)
+
 
 class FieldError(ConfigError):
     """A config's complaint about one of its own fields: ``path`` is relative to that config
@@ -141,7 +145,7 @@ def _check_type(value: Any, tp: Any, path: str) -> Any:
     if value is None:
         if optional:
             return None
-        if inner in _SCALARS or typing.get_origin(inner) is tuple:
+        if inner in _SCALARS or typing.get_origin(inner) is tuple or _is_config(inner):
             raise FieldError(path, "must not be None")
         return None
     if inner in _SCALARS:
@@ -153,16 +157,38 @@ def _check_type(value: Any, tp: Any, path: str) -> Any:
         if not isinstance(value, tuple | list):
             raise FieldError(path, f"must be a list, got {value!r}")
         return tuple(_check_scalar(v, args[0], f"{path}[{k}]") for k, v in enumerate(value))
-    if isinstance(inner, type) and dataclasses.is_dataclass(inner):
+    if _is_config(inner):
         if isinstance(value, inner):
             return value
         if isinstance(value, dict):
-            try:
-                return inner(**value)
-            except FieldError as exc:  # the nested config's field, seen from this one
-                raise FieldError(f"{path}.{exc.path}", exc.problem) from None
+            return _nested(inner, value, path)
         raise FieldError(path, f"must be a {inner.__name__}, got {value!r}")
     return value
+
+
+def _is_config(tp: Any) -> bool:
+    return isinstance(tp, type) and dataclasses.is_dataclass(tp)
+
+
+def _nested(cls: type, value: dict[str, Any], path: str) -> Any:
+    """A nested config given as a dict: the kind it names when ``cls`` is a registry base."""
+    data = dict(value)
+    registry = getattr(cls, "registry", None)
+    if isinstance(registry, dict) and not getattr(cls, "KIND", ""):
+        kind = data.pop("kind", getattr(cls, "DEFAULT_KIND", None))
+        if kind not in registry:
+            raise FieldError(
+                f"{path}.kind", f"unknown kind {kind!r} (one of {', '.join(sorted(registry))})"
+            )
+        cls = registry[kind]
+    elif "kind" in data and data.pop("kind") != getattr(cls, "KIND", None):
+        raise FieldError(f"{path}.kind", f"must be {getattr(cls, 'KIND', None)!r}")
+    try:
+        return cls(**data)
+    except FieldError as exc:  # the nested config's field, seen from this one
+        raise FieldError(f"{path}.{exc.path}", exc.problem) from None
+    except TypeError as exc:  # an unknown or missing key
+        raise FieldError(path, str(exc)) from None
 
 
 def check_fields(cfg: Any) -> None:

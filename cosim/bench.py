@@ -261,15 +261,21 @@ def step_scenario(n_agents: int, learner: dict[str, Any], steps: int) -> dict[st
     }
 
 
-def bench_step(n_agents: int, steps: int = 500, train_steps: int = 60) -> dict[str, Any]:
+def bench_step(
+    n_agents: int,
+    steps: int = 500,
+    train_steps: int = 60,
+    threads: int | None = 1,
+    activation: str = "gelu",
+) -> dict[str, Any]:
     """What a learning step costs besides training, against the training itself.
 
     Runs of :func:`step_scenario`: with 3DPG that never reaches its ``learning_starts``
     the whole step is the non-training work (its actors acting, the task, the SimPy network
     with flooding, the lockstep; ``random_ms_per_step``: the same with the ``random``
     learner). The training step is :func:`learners.bench.train_bench` at the same sizes
-    (the paper's networks). ``nontrain_share``: non-training ms over non-training plus
-    training ms."""
+    (the paper's networks) with ``threads`` torch threads (1: what a run in a sweep has;
+    None: as set). ``nontrain_share``: non-training ms over non-training plus training ms."""
     from cosim.lockstep import Lockstep
     from learners.bench import bf16_hardware, cpu_model, train_bench
 
@@ -282,12 +288,19 @@ def bench_step(n_agents: int, steps: int = 500, train_steps: int = 60) -> dict[s
             raise RuntimeError(f"the non-training run trained ({ls.train_time:.2f} s)")
         return wall / steps * 1e3
 
-    idle = {"kind": "3dpg", "replay_capacity": 20000, "learning_starts": 20000}
+    never = max(20000, steps + 1)  # a replay that never fills up to learning_starts
+    idle = {"kind": "3dpg", "replay_capacity": never, "learning_starts": never}
     nontrain = ms_per_step(idle)
     rand = ms_per_step({"kind": "random"})
     obs_dim = 2 * n_agents + 2 * (n_agents - 1)
     train = train_bench(
-        steps=train_steps, warmup=10, n_agents=n_agents, obs_dim=obs_dim, baseline=False
+        steps=train_steps,
+        warmup=10,
+        n_agents=n_agents,
+        obs_dim=obs_dim,
+        baseline=False,
+        threads=threads,
+        critic_activation=activation,
     )
     train_ms = float(train["ms_per_step"])
     rows, cols = _grid_shape(n_agents)
@@ -299,6 +312,7 @@ def bench_step(n_agents: int, steps: int = 500, train_steps: int = 60) -> dict[s
         "random_ms_per_step": rand,
         "train_ms_per_step": train_ms,
         "nontrain_share": nontrain / (nontrain + train_ms),
+        "threads": train["threads"],
         "cpu": cpu_model(),
         "bf16_hardware": bf16_hardware(),
     }

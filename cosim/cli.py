@@ -138,15 +138,17 @@ def cmd_bench(args: argparse.Namespace) -> int:
             print(json.dumps(line), flush=True)
         return 0
     agents = _counts(args.agents, "--agents")
+    threads = _counts(args.threads, "--threads") if args.threads else [None]
     if args.what == "step":
         from cosim.bench import bench_step
 
         for n in agents:
-            print(json.dumps(bench_step(n, steps=args.steps)), flush=True)
+            for t in threads:
+                line = bench_step(n, steps=args.steps, threads=t or 1, activation=args.activation)
+                print(json.dumps(line), flush=True)
         return 0
     from cosim.bench import bench_train
 
-    threads = _counts(args.threads, "--threads") if args.threads else [None]
     for n in agents:
         for t in threads:
             line = bench_train(steps=args.steps, agents=n, threads=t, activation=args.activation)

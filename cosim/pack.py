@@ -15,14 +15,16 @@ interrupted pack leaves nothing half-written.
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from cosim.configload import ConfigError
 from cosim.outputs import write_json
-from cosim.results import evaluate_runs, load_sweep
+from cosim.results import Run, evaluate_runs, load_sweep
 from cosim.rundir import AOI, CONFIG, EPOCHS, EVALUATIONS, SUMMARY, SweepDir
 
 __all__ = ["KEPT", "pack_sweep"]
@@ -47,27 +49,54 @@ def pack_sweep(
     runs = list(sw.runs())
     if not runs:
         raise ConfigError(str(src), "has no finished runs to pack")
+    fresh: dict[str, float] = {}
     if eval_episodes > 0:
-        learned = [run for _, run in runs if run.files.learners.is_file()]
-        evaluate_runs(learned, eval_episodes, workers)
+        learned = [(e.id, run) for e, run in runs if run.files.learners.is_file()]
+        rewards = evaluate_runs([run for _, run in learned], eval_episodes, workers)
+        fresh = dict(zip([i for i, _ in learned], rewards, strict=True))
         if progress is not None:
             progress(f"evaluated {len(learned)} runs on {eval_episodes} episodes")
     dest.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{dest.name}.", dir=dest.parent))
     try:
         for e, run in runs:
+            (tmp / e.id).mkdir(parents=True, exist_ok=True)
             for name in KEPT:
                 f = run.path / name
-                if f.is_file():
-                    (tmp / e.id).mkdir(parents=True, exist_ok=True)
+                if name not in (EVALUATIONS, SUMMARY) and f.is_file():
                     shutil.copyfile(f, tmp / e.id / name)
+            kept = _evaluations(run, fresh.get(e.id), eval_episodes)
+            if kept:
+                write_json(tmp / e.id / EVALUATIONS, kept)
+            shutil.copyfile(run.files.summary, tmp / e.id / SUMMARY)  # last, as in a run
         index = json.loads(SweepDir(src).index.read_text())
         done = {e.id for e, _ in runs}
         index["runs"] = [r for r in index.get("runs", []) if r.get("id") in done]
         index["packed_from"] = str(src)
         write_json(SweepDir(tmp).index, index)
+        _readable(tmp)
         tmp.rename(dest)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return len(runs)
+
+
+def _evaluations(run: Run, reward: float | None, episodes: int) -> list[dict[str, Any]]:
+    """What the packed run keeps: the evaluations that hold for its learners, with the one
+    just made (also when the source could not be written)."""
+    if reward is None:
+        return run.kept_evaluations()
+    kept = [
+        e for e in run.kept_evaluations() if (e.get("episodes"), e.get("seed")) != (episodes, 0)
+    ]
+    digest = run.learners_digest()
+    return [*kept, {"episodes": episodes, "seed": 0, "learners_sha256": digest, "reward": reward}]
+
+
+def _readable(root: Path) -> None:
+    """Directories as the umask gives new ones (``mkdtemp`` makes them private)."""
+    umask = os.umask(0)
+    os.umask(umask)
+    for d in [root, *(p for p in root.rglob("*") if p.is_dir())]:
+        d.chmod(0o777 & ~umask)

@@ -71,6 +71,8 @@ class Data:
     """One row per task group x baseline: group, labels, baseline, reward, std, episodes."""
     posthoc: pd.Series = field(default_factory=lambda: pd.Series(dtype=float))
     """Per run id: the post-hoc noise-free evaluation of its final learners."""
+    posthoc_episodes: int = 0
+    """Episodes of the post-hoc evaluation asked for (0: none)."""
     hops: pd.DataFrame = field(default_factory=pd.DataFrame)
     """Policy and data AoI against the hop distance (``cosim.analytics.aoi_by_hops``)."""
 
@@ -187,6 +189,7 @@ def summary_table(d: Data) -> pd.DataFrame:
     evals = _final_eval(d)
     rows = []
     bad = _diverged(d)
+    learned = set(d.epochs["run"]) if not d.epochs.empty else set()
     for label in d.labels:
         ids = runs.index[runs["label"] == label]
         ok = [i for i in ids if i not in bad]  # a diverged run has no final numbers
@@ -199,6 +202,9 @@ def summary_table(d: Data) -> pd.DataFrame:
         ph = d.posthoc.reindex(ok).dropna()
         if bad:
             row["diverged"] = len(ids) - len(ok)
+        learning = [i for i in ok if i in learned]
+        if d.posthoc_episodes and len(ph) < len(learning):
+            row["posthoc_missing"] = len(learning) - len(ph)  # the post-hoc mean is over fewer
         row.update(
             {
                 "final_train_reward": tr.mean() if len(tr) else np.nan,
@@ -538,14 +544,17 @@ def write_report(
     sw = load_parts(paths)
     where = ", ".join(map(str, paths))
     d = gather(sw)
+    unevaluated: list[str] = []
     if d.runs.empty:
         raise ConfigError(where, "has no finished runs yet")
     if baseline_episodes > 0 and not d.epochs.empty:
         d.baselines = gather_baselines(sw, baseline_episodes)
     if eval_episodes > 0:
         d.posthoc = gather_posthoc(sw, eval_episodes, workers)
+        d.posthoc_episodes = eval_episodes
         if not d.posthoc.empty:
             d.runs["posthoc_eval_reward"] = d.runs["run"].map(d.posthoc)
+        unevaluated = [e.id for e, r in sw.runs() if r.has_epochs and e.id not in d.posthoc]
     out = Path(out) if out is not None else paths[0] / "report"
     out.mkdir(parents=True, exist_ok=True)
     table = summary_table(d)
@@ -560,6 +569,11 @@ def write_report(
     if sw.missing:
         ids = ", ".join(f"{e.id} ({e.status})" for e in sw.missing)
         lines.append(f"Not finished, left out: {ids}.")
+    if eval_episodes > 0 and unevaluated:
+        lines.append(
+            f"No post-hoc evaluation on {eval_episodes} episodes (no learners.pt and none "
+            f"kept), so the post-hoc column leaves them out: {', '.join(unevaluated)}."
+        )
     lines += ["", "## Summary", "", *markdown_table(table), "", _notes(d), ""]
     bad = _diverged(d)
     if bad:

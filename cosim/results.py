@@ -134,18 +134,23 @@ class Run:
         known = self.evaluation(episodes, seed)
         if known is not None:
             return known
+        import torch
+
         from cosim.evaluation import baseline_rng, episode_rewards
         from cosim.scenario import scenario_from_dict
         from cosim.tasks import build_task
 
         task = build_task(scenario_from_dict(self.config).task)
+        threads = torch.get_num_threads()
+        torch.set_num_threads(1)  # as in a worker process: the same figure either way
         try:
             reward = float(
                 episode_rewards(task, self.learners(), episodes, baseline_rng(seed)).mean()
             )
         finally:
+            torch.set_num_threads(threads)
             task.close()
-        entry = {"episodes": episodes, "seed": seed, "learners_sha256": self._learners_digest()}
+        entry = {"episodes": episodes, "seed": seed, "learners_sha256": self.learners_digest()}
         others = [e for e in self._evaluations() if not _same_evaluation(e, entry)]
         with contextlib.suppress(OSError):  # read-only results: the figure is still returned
             write_json(self.files.evaluations, [*others, {**entry, "reward": reward}])
@@ -154,11 +159,20 @@ class Run:
     def evaluation(self, episodes: int, seed: int = 0) -> float | None:
         """The kept evaluation over ``episodes`` episodes of ``seed``, if any still holds."""
         want = {"episodes": episodes, "seed": seed}
-        digest = self._learners_digest()
-        for e in self._evaluations():
-            if _same_evaluation(e, want) and (digest is None or e.get("learners_sha256") == digest):
+        for e in self.kept_evaluations():
+            if _same_evaluation(e, want):
                 return float(e["reward"])
         return None
+
+    def kept_evaluations(self) -> list[dict[str, Any]]:
+        """The entries of ``evaluations.json`` that hold for the run's learners: those of
+        its ``learners.pt`` as it is now (all of them in a packed run, which has none)."""
+        digest = self.learners_digest()
+        return [
+            e
+            for e in self._evaluations()
+            if "reward" in e and (digest is None or e.get("learners_sha256") == digest)
+        ]
 
     def _evaluations(self) -> list[dict[str, Any]]:
         if not self.files.evaluations.is_file():
@@ -166,7 +180,8 @@ class Run:
         data = _read_json(self.files.evaluations)
         return [e for e in data if isinstance(e, dict)] if isinstance(data, list) else []
 
-    def _learners_digest(self) -> str | None:
+    def learners_digest(self) -> str | None:
+        """SHA-256 of ``learners.pt`` (None: the run has none)."""
         path = self.files.learners
         if not path.is_file():
             return None
@@ -263,24 +278,24 @@ class Sweep:
         """One sweep of the runs of several, e.g. the seeds of one sweep file run in parts
         (on several machines, or in several sessions, or a packed part beside a new one).
 
-        A run id may come from one part only, and a label's runs must share one scenario
-        apart from the seed; the first part's path stands for the whole."""
+        A finished run may come from one part only (an unfinished entry gives way to a
+        finished one of another part), and a label's runs must share one scenario apart
+        from the seed and the checkpoint spacing, compared in today's form (fields added
+        since with their defaults); the first part's path stands for the whole."""
         if len(sweeps) == 1:
             return sweeps[0]
         out = cls.__new__(cls)
-        out.path, out.entries, out._runs = sweeps[0].path, [], {}
+        out.path, out._runs = sweeps[0].path, {}
         out.keys = list(dict.fromkeys(k for sw in sweeps for k in sw.keys))
+        entries: dict[str, Entry] = {}
         where: dict[str, Path] = {}
         scenario: dict[str, tuple[Path, dict[str, Any]]] = {}
         for sw in sweeps:
-            for e in sw.entries:
-                if e.id in where:
-                    raise ConfigError(str(sw.path), f"run {e.id} is also in {where[e.id]}")
-                where[e.id] = sw.path
-                out.entries.append(e)
             for e, run in sw.runs():
-                out._runs[e.id] = run
-                mine = {k: v for k, v in run.config.items() if k != "seed"}
+                if e.id in out._runs:
+                    raise ConfigError(str(sw.path), f"run {e.id} is also in {where[e.id]}")
+                out._runs[e.id], where[e.id], entries[e.id] = run, sw.path, e
+                mine = _comparable(run.config)
                 first = scenario.setdefault(e.label, (sw.path, mine))
                 if first[1] != mine:
                     key = _first_difference(first[1], mine)
@@ -288,6 +303,9 @@ class Sweep:
                         str(sw.path),
                         f"config {e.label!r} differs from the one in {first[0]} at {key}",
                     )
+            for e in sw.entries:
+                entries.setdefault(e.id, e)
+        out.entries = list(entries.values())
         return out
 
     @property
@@ -386,10 +404,7 @@ class Sweep:
 
 
 def _evaluate_at(path: str, episodes: int) -> float:
-    """One run's post-hoc evaluation in a worker process (one torch thread)."""
-    import torch
-
-    torch.set_num_threads(1)
+    """One run's post-hoc evaluation in a worker process."""
     return load_run(path).evaluate(episodes)
 
 
@@ -411,6 +426,25 @@ def evaluate_runs(runs: Sequence[Run], episodes: int, workers: int = 1) -> list[
         for k in todo:
             out[k] = runs[k].evaluate(episodes)
     return [float(v) for v in out if v is not None]
+
+
+_NOT_COMPARED = ("seed", "train.checkpoint_every", "traffic.checkpoint_every")
+"""What parts of one sweep may differ in: the seed, and how often runs checkpoint."""
+
+
+def _comparable(config: dict[str, Any]) -> dict[str, Any]:
+    """A stored config in today's form, without what parts may differ in."""
+    from cosim.scenario import dump_scenario, scenario_from_dict
+
+    data = yaml.safe_load(dump_scenario(scenario_from_dict(config)))
+    for key in _NOT_COMPARED:
+        *parents, last = key.split(".")
+        node = data
+        for part in parents:
+            node = node.get(part) if isinstance(node, dict) else None
+        if isinstance(node, dict):
+            node.pop(last, None)
+    return data
 
 
 def _first_difference(a: Any, b: Any, path: str = "") -> str:
@@ -482,6 +516,9 @@ def load_parts(paths: Sequence[str | Path]) -> Sweep:
     if len(paths) == 1:
         res = load(paths[0])
         return res if isinstance(res, Sweep) else Sweep.of_run(res)
+    for p in paths:
+        if not SweepDir(Path(p)).index.is_file() and RunDir(Path(p)).finished:
+            raise ConfigError(str(p), "is a run, not a sweep: several directories must be sweeps")
     return Sweep.combine([load_sweep(p) for p in paths])
 
 

@@ -24,11 +24,11 @@ def _sanitise(text: str) -> str:
 
 def _check_key(key: str, where: str) -> None:
     if not _KEY.fullmatch(key):
-        raise ValueError(f"{where}: not a dotted scenario key like network.channel.p")
+        raise FieldError(where, "not a dotted scenario key like network.channel.p")
     if key == "seed":
-        raise ValueError(f"{where}: seeds are set by sweep.seeds")
+        raise FieldError(where, "seeds are set by sweep.seeds")
     if key.split(".")[0] == "sweep":
-        raise ValueError(f"{where}: a sweep cannot vary its own sweep section")
+        raise FieldError(where, "a sweep cannot vary its own sweep section")
 
 
 @dataclass(frozen=True)
@@ -70,21 +70,22 @@ class SweepConfig:
             raise FieldError("seeds", "must list at least one seed")
         for k, s in enumerate(self.seeds):
             if s < 0:
-                raise ValueError(f"seeds[{k}]: must be >= 0, got {s}")
+                raise FieldError(f"seeds[{k}]", f"must be >= 0, got {s}")
         if len(set(self.seeds)) != len(self.seeds):
             raise FieldError("seeds", "each seed may appear once")
         for key, values in self.grid.items():
             _check_key(key, f"grid.{key}")
             if not values:
-                raise ValueError(f"grid.{key}: must list at least one value")
+                raise FieldError(f"grid.{key}", "must list at least one value")
         labels: dict[str, int] = {}
         for k, entry in enumerate(self.configs):
             if entry.label in labels:
-                raise ValueError(
-                    f"configs[{k}].label: {entry.label!r} is also configs[{labels[entry.label]}]"
+                raise FieldError(
+                    f"configs[{k}].label",
+                    f"{entry.label!r} is also configs[{labels[entry.label]}]",
                 )
             labels[entry.label] = k
             if entry.with_grid:
                 for key in entry.set:
                     if key in self.grid:
-                        raise ValueError(f"configs[{k}].set.{key}: is also a grid key")
+                        raise FieldError(f"configs[{k}].set.{key}", "is also a grid key")

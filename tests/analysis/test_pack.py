@@ -3,13 +3,13 @@ report of the whole sweep; kept evaluations are reused only while the learners a
 
 from __future__ import annotations
 
-import subprocess
-import sys
+import json
 from pathlib import Path
 
 import pandas as pd
 import pytest
 import yaml
+from builders import TINY_3DPG
 
 from cosim.configload import ConfigError
 from cosim.pack import KEPT, pack_sweep
@@ -21,7 +21,7 @@ SCENARIO = {
     "name": "parts",
     "steps": 50,
     "task": {"kind": "spread"},
-    "learner": {"kind": "random"},
+    "learner": TINY_3DPG,
     "train": {"eval_every": 2, "eval_episodes": 1},
     "network": {"channel": {"kind": "bernoulli", "p": 0.3679}},
     "sweep": {"seeds": [0, 1, 2], "grid": {"network.channel.p": [0.3679, 0.1353]}},
@@ -99,9 +99,61 @@ def test_parts_must_not_overlap_or_disagree(parts: dict[str, Path], tmp_path: Pa
     assert run_sweep(tmp_path / "o.yaml", tmp_path / "o", workers=0, progress=False).exit_code == 0
     with pytest.raises(ConfigError, match=r"differs from the one in .* at steps$"):
         load_parts([parts["b"], tmp_path / "o"])
+    with pytest.raises(ConfigError, match=r"is a run, not a sweep"):
+        load_parts([parts["b"], next(parts["a"].glob("*/seed_0"))])
     combined = load_parts([parts["a"], parts["b"]])
     assert isinstance(combined, Sweep) and len(list(combined.runs())) == 6
     assert sorted(combined.table()["seed"].unique()) == [0, 1, 2]
+
+
+def test_parts_may_differ_in_checkpoints_and_finish_each_others_runs(
+    parts: dict[str, Path], tmp_path: Path
+) -> None:
+    """Seed 2 is pending in one part (its index lists it) and finished in another, which
+    also checkpoints at another spacing: the two read as one sweep."""
+    data = {**SCENARIO, "sweep": {**SCENARIO["sweep"], "seeds": [2]}}
+    data["train"] = {**SCENARIO["train"], "checkpoint_every": 1}
+    (tmp_path / "c.yaml").write_text(yaml.safe_dump(data))
+    assert run_sweep(tmp_path / "c.yaml", tmp_path / "c", workers=0, progress=False).exit_code == 0
+    pending = tmp_path / "a_pending"
+    pending.mkdir()
+    index = json.loads((parts["a"] / "sweep.json").read_text())
+    index["runs"] += [
+        {**r, "id": r["id"].replace("seed_0", "seed_2"), "seed": 2, "status": "pending"}
+        for r in index["runs"]
+        if r["seed"] == 0
+    ]
+    (pending / "sweep.json").write_text(json.dumps(index))
+    for run in parts["a"].glob("*/seed_*"):
+        dest = pending / run.relative_to(parts["a"])
+        dest.mkdir(parents=True)
+        for f in run.iterdir():
+            (dest / f.name).write_bytes(f.read_bytes())
+    combined = load_parts([pending, tmp_path / "c"])
+    assert combined.missing == [] and len(list(combined.runs())) == 6
+    assert set(combined.table()["status"]) == {"done"}
+
+
+def test_a_pack_keeps_its_evaluations_when_the_source_cannot_be_written(
+    parts: dict[str, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import cosim.results
+
+    def refused(path: Path, obj: object) -> None:
+        raise PermissionError(f"read-only: {path}")
+
+    monkeypatch.setattr(cosim.results, "write_json", refused)
+    pack_sweep(parts["b"], tmp_path / "p", eval_episodes=4)
+    for run in (tmp_path / "p").glob("*/seed_2"):
+        kept = json.loads((run / "evaluations.json").read_text())
+        assert (4, 0) in [(e["episodes"], e["seed"]) for e in kept]
+        source = parts["b"] / run.relative_to(tmp_path / "p") / "evaluations.json"
+        before = json.loads(source.read_text()) if source.is_file() else []
+        assert (4, 0) not in [(e["episodes"], e["seed"]) for e in before]
+    # a report asking for another episode count says which runs it has no figure for
+    rep = write_report(tmp_path / "p", tmp_path / "r", eval_episodes=5)
+    assert "No post-hoc evaluation on 5 episodes" in (rep / "report.md").read_text()
+    assert (pd.read_csv(rep / "summary.csv")["posthoc_missing"] == 1).all()
 
 
 def test_pack_refuses_an_existing_destination_and_leaves_nothing_when_it_fails(
@@ -127,27 +179,19 @@ def test_pack_refuses_an_existing_destination_and_leaves_nothing_when_it_fails(
     assert load_sweep(parts["b"]).missing == []  # the source is untouched
 
 
-def test_cli_pack_and_report_of_parts(parts: dict[str, Path], tmp_path: Path) -> None:
-    cli = [sys.executable, "-m", "cosim.cli"]
-    done = subprocess.run(
-        [*cli, "pack", str(parts["b"]), str(tmp_path / "p"), "--quiet"],
-        capture_output=True,
-        text=True,
-    )
-    assert done.returncode == 0, done.stderr
-    assert "packed 2 runs" in done.stderr
-    bad = subprocess.run(
-        [*cli, "report", str(tmp_path / "p"), str(parts["a"])], capture_output=True, text=True
-    )
-    assert bad.returncode == 2
-    assert bad.stderr.strip() == (
+def test_cli_pack_and_report_of_parts(
+    parts: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from cosim.cli import main
+
+    assert main(["pack", str(parts["b"]), str(tmp_path / "p"), "--quiet"]) == 0
+    assert "packed 2 runs" in capsys.readouterr().err
+    assert main(["report", str(tmp_path / "p"), str(parts["a"])]) == 2
+    assert capsys.readouterr().err.strip() == (
         "error: --out: is required when the report reads several directories"
     )
-    ok = subprocess.run(
-        [*cli, "report", str(tmp_path / "p"), str(parts["a"]), "--out", str(tmp_path / "r")]
-        + ["--baseline-episodes", "0"],
-        capture_output=True,
-        text=True,
-    )
-    assert ok.returncode == 0, ok.stderr
+    assert main(["pack", str(parts["b"]), str(tmp_path / "q"), "--workers", "0"]) == 2
+    assert capsys.readouterr().err.strip() == "error: --workers: must be >= 1"
+    args = [str(tmp_path / "p"), str(parts["a"]), "--baseline-episodes", "0"]
+    assert main(["report", *args, "--out", str(tmp_path / "r")]) == 0
     assert (tmp_path / "r" / "report.md").read_text().count("| 3 |") == 2

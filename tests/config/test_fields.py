@@ -114,6 +114,31 @@ def test_one_registry_rule_for_every_family() -> None:
     assert SpreadConfig is TaskConfig.registry["spread"]
 
 
+def test_errors_cross_process_boundaries_intact() -> None:
+    import pickle
+
+    from cosim.checkpoints import DamagedCheckpoint
+
+    for err in (
+        ConfigError("a.b", "bad"),
+        FieldError("x", "y"),
+        DamagedCheckpoint("--resume", "z"),
+    ):
+        back = pickle.loads(pickle.dumps(err))
+        assert type(back) is type(err) and (back.path, back.problem) == (err.path, err.problem)
+
+
+def test_nested_configs_given_as_dicts_take_their_kind() -> None:
+    net = NetworkConfig(topology={"kind": "ring", "n_agents": 3}, channel={"p": 0.5})  # type: ignore[arg-type]
+    assert net.topology.kind == "ring" and isinstance(net.channel, BernoulliChannelConfig)
+    with pytest.raises(FieldError, match=r"^topology\.kind: unknown kind 'moebius'"):
+        NetworkConfig(topology={"kind": "moebius"})  # type: ignore[arg-type]
+    with pytest.raises(FieldError, match=r"^topology: .*unexpected keyword argument 'rows'"):
+        NetworkConfig(topology={"kind": "ring", "n_agents": 3, "rows": 2})  # type: ignore[arg-type]
+    with pytest.raises(FieldError, match=r"^topology: must not be None$"):
+        NetworkConfig(topology=None)  # type: ignore[arg-type]
+
+
 def test_unknown_metadata_is_a_definition_error() -> None:
     with pytest.raises(TypeError, match="unknown field metadata keys"):
         param(1, doc="x", minimum=0)
