@@ -79,7 +79,7 @@ def _score(task_cfg: Any, learner_cfg: Any, episodes: int, seed: int) -> np.ndar
 def _greedy(task_cfg: Any) -> tuple[Any, Any] | None:
     """(task, scripted nearest-landmark config) for a spread task, else None."""
     from cosim.tasks.spread import AUTHORS_LAYOUT, SpreadConfig
-    from learners.scripted import ScriptedConfig
+    from learners.config import ScriptedConfig
 
     if not isinstance(task_cfg, SpreadConfig):
         return None
@@ -121,7 +121,7 @@ def _act_dim(task_cfg: Any) -> int:
 def baseline_configs(task_cfg: Any) -> dict[str, tuple[Any, Any]]:
     """label -> (task config, learner config) of the fixed baselines of a task."""
     from learners import RandomConfig
-    from learners.scripted import ScriptedConfig
+    from learners.config import ScriptedConfig
 
     act_dim = _act_dim(task_cfg)
     still = STAND_STILL + (0.0,) * max(0, act_dim - 2) if act_dim >= 2 else STAND_STILL[:1]
@@ -144,7 +144,7 @@ def measure_baselines(
     """label -> {reward (mean per-step, over episodes), std (over episodes), episodes,
     action (constant ones)} of every baseline of ``task_cfg``; ``grid_episodes = 0``
     skips the best-constant search."""
-    from learners.scripted import ScriptedConfig
+    from learners.config import ScriptedConfig
 
     out: dict[str, dict[str, Any]] = {}
     for label, (tcfg, lcfg) in baseline_configs(task_cfg).items():

@@ -141,9 +141,9 @@ def _build_task(data: Any) -> Any:
 
 
 def _build_learner(data: Any) -> Any:
-    import learners  # registers every learner kind
+    from learners.config import LearnerConfig  # holds every built-in kind (no torch)
 
-    return build(learners.LearnerConfig, data, "learner")
+    return build(LearnerConfig, data, "learner")
 
 
 def _build_sweep(data: Any) -> Any:
@@ -276,7 +276,7 @@ def _check_scripted(task: Any, learner: Any) -> None:
     if learner is None:  # a network-only scenario: no learner module to load
         return
     from cosim.tasks.spread import SpreadConfig
-    from learners.scripted import ScriptedConfig
+    from learners.config import ScriptedConfig
 
     if not (isinstance(learner, ScriptedConfig) and learner.policy == "nearest_landmark"):
         return
@@ -321,10 +321,14 @@ def _check_implemented(net: NetworkConfig, task: Any, learner: Any) -> None:
         if type(task).build is TaskConfig.build:
             raise ConfigError("task.kind", f"{type(task).__name__} does not define build()")
     if learner is not None:
-        from learners import Learners
+        from learners.config import has_implementation
 
-        with section_errors("learner", all_values=True):
-            Learners.class_for(learner)
+        if not has_implementation(learner):
+            raise ConfigError(
+                "learner.kind",
+                f"no learner is registered for {type(learner).__name__} "
+                "(define a Learners subclass with CONFIG set to it)",
+            )
 
 
 def read_yaml(path: str | Path) -> dict[str, Any]:

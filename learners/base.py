@@ -9,6 +9,7 @@ the per-agent replays, the random streams, registration and persistence.
 from __future__ import annotations
 
 import abc
+import importlib
 from collections.abc import Sequence
 from typing import Any, ClassVar
 
@@ -61,8 +62,12 @@ class Learners(abc.ABC):
 
     @classmethod
     def class_for(cls, cfg: LearnerConfig) -> type[Learners]:
-        """The learner class that builds ``cfg`` (looked up along the config's MRO)."""
+        """The learner class that builds ``cfg`` (looked up along the config's MRO; a
+        built-in kind's module is imported here, on first use)."""
         for c in type(cfg).__mro__:
+            home = c.__dict__.get("IMPLEMENTED_IN")
+            if c not in Learners._by_config and home:
+                importlib.import_module(home)
             if c in Learners._by_config:
                 return Learners._by_config[c]
         raise ValueError(

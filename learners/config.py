@@ -9,14 +9,18 @@ with its dotted path.
 Only simple field types are used (int, float, bool, str, ``tuple[int, ...]``,
 ``tuple[float, ...]``, nested config
 dataclasses, ``Optional`` of those) so that a generic YAML loader can build them from dicts.
-The kind-specific configs live beside the learner they build (``three_dpg.py``, ...); they
-register themselves in :attr:`LearnerConfig.registry` under their lower-case ``KIND``.
+The built-in kinds' configs live here too, torch-free, so that validating a scenario never
+imports torch; each names the module of its implementation in ``IMPLEMENTED_IN``
+(``three_dpg.py``, ...), loaded when a run builds it. Every kind registers itself in
+:attr:`LearnerConfig.registry` under its lower-case ``KIND``.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 import math
+import sys
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -25,10 +29,16 @@ from channels.fields import ConfigBase, FieldError, meta, param, register
 __all__ = [
     "ActorCriticConfig",
     "ConfigBase",
+    "DdpgConfig",
     "ExplorationConfig",
     "LearnerConfig",
+    "MaddpgConfig",
     "NetConfig",
     "OptimizerConfig",
+    "RandomConfig",
+    "ScriptedConfig",
+    "ThreeDpgConfig",
+    "has_implementation",
     "meta",
     "param",
 ]
@@ -138,6 +148,10 @@ class LearnerConfig(ConfigBase):
 
     KIND: ClassVar[str] = ""
     registry: ClassVar[dict[str, type[LearnerConfig]]] = {}
+    IMPLEMENTED_IN: ClassVar[str] = ""
+    """The module whose ``Learners`` subclass builds this kind, imported when a run builds
+    it (the built-in kinds: validating a scenario needs no torch). A plugin leaves it empty:
+    its module, imported already, registers the implementation itself."""
 
     device: str = param("cpu", doc="torch device of all learner tensors", choices=("cpu", "cuda"))
     replay_capacity: int = param(20000, doc="replay memory size per agent (ring buffer)", gt=0)
@@ -213,3 +227,86 @@ class ActorCriticConfig(LearnerConfig):
                 raise FieldError("critic_state_columns", "must not be empty (use None for all)")
             if len(set(cols)) != len(cols):
                 raise FieldError("critic_state_columns", "contains duplicates")
+
+
+# ------------------------------------------------------------------ the built-in kinds
+@dataclass(frozen=True)
+class ThreeDpgConfig(ActorCriticConfig):
+    """3DPG with the paper's hyper-parameters (Appendix B) and the authors' code defaults."""
+
+    KIND: ClassVar[str] = "3dpg"
+    IMPLEMENTED_IN: ClassVar[str] = "learners.three_dpg"
+
+
+@dataclass(frozen=True)
+class MaddpgConfig(ActorCriticConfig):
+    """MADDPG with the same hyper-parameters as 3DPG (the paper's comparison)."""
+
+    KIND: ClassVar[str] = "maddpg"
+    IMPLEMENTED_IN: ClassVar[str] = "learners.maddpg"
+
+
+@dataclass(frozen=True)
+class DdpgConfig(ActorCriticConfig):
+    """Independent DDPG; ``critic_state_columns`` does not apply (the critic is local)."""
+
+    KIND: ClassVar[str] = "ddpg"
+    IMPLEMENTED_IN: ClassVar[str] = "learners.ddpg"
+
+    def _check(self) -> None:
+        super()._check()
+        if self.critic_state_columns is not None:
+            raise FieldError(
+                "critic_state_columns", "not used by ddpg (its critic sees the local state)"
+            )
+
+
+@dataclass(frozen=True)
+class RandomConfig(LearnerConfig):
+    """Random baseline: actions ~ U[-1, 1] independently per component and step."""
+
+    KIND: ClassVar[str] = "random"
+    IMPLEMENTED_IN: ClassVar[str] = "learners.random_learner"
+
+
+@dataclass(frozen=True)
+class ScriptedConfig(LearnerConfig):
+    """A fixed, hand-written policy (see the module docstring)."""
+
+    KIND: ClassVar[str] = "scripted"
+    IMPLEMENTED_IN: ClassVar[str] = "learners.scripted"
+
+    policy: str = param(
+        "constant",
+        doc="constant: repeat `action`; nearest_landmark: head for the closest landmark",
+        choices=("constant", "nearest_landmark"),
+    )
+    action: tuple[float, ...] = param(
+        (0.001, 0.0),
+        doc="the constant action (agent i takes its first act_dims[i] numbers), each in [-1, 1]",
+        ge=-1.0,
+        le=1.0,
+    )
+    n_landmarks: int = param(3, doc="nearest_landmark: landmark (x, y) pairs in the state", gt=0)
+    landmark_offset: int = param(
+        0, doc="nearest_landmark: column of the first landmark's x in the local state", ge=0
+    )
+    gain: float = param(10.0, doc="nearest_landmark: action = clip(gain * (l - p))", gt=0.0)
+
+    def _check(self) -> None:
+        if not self.action:
+            raise FieldError("action", "needs at least one number")
+
+
+def has_implementation(cfg: LearnerConfig) -> bool:
+    """Whether some ``Learners`` subclass builds ``cfg`` (looked up along its MRO, as
+    ``Learners.class_for`` does), without importing a built-in kind's module."""
+    base = sys.modules.get("learners.base")
+    by_config = getattr(getattr(base, "Learners", None), "_by_config", {})
+    for c in type(cfg).__mro__:
+        if c in by_config:
+            return True
+        home = c.__dict__.get("IMPLEMENTED_IN")
+        if home:
+            return importlib.util.find_spec(home) is not None
+    return False

@@ -7,20 +7,10 @@ paper's Section 7 analyses).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import ClassVar
-
 from .actor_critic import ActorCriticLearners
-from .config import ActorCriticConfig
+from .config import MaddpgConfig
 
 __all__ = ["Maddpg", "MaddpgConfig"]
-
-
-@dataclass(frozen=True)
-class MaddpgConfig(ActorCriticConfig):
-    """MADDPG with the same hyper-parameters as 3DPG (the paper's comparison)."""
-
-    KIND: ClassVar[str] = "maddpg"
 
 
 class Maddpg(ActorCriticLearners):

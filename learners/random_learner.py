@@ -9,23 +9,14 @@ policies of :mod:`learners.scripted` too).
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
-from typing import ClassVar
 
 import numpy as np
 import torch
 
 from .base import Learners
-from .config import LearnerConfig
+from .config import RandomConfig
 
 __all__ = ["FixedPolicyLearners", "RandomConfig", "RandomLearners"]
-
-
-@dataclass(frozen=True)
-class RandomConfig(LearnerConfig):
-    """Random baseline: actions ~ U[-1, 1] independently per component and step."""
-
-    KIND: ClassVar[str] = "random"
 
 
 class FixedPolicyLearners(Learners):

@@ -21,45 +21,15 @@ replay bookkeeping (so data-age analytics work) and exchange empty policies.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
-from typing import ClassVar
 
 import numpy as np
 
 from channels.fields import FieldError
 
-from .config import LearnerConfig, param
+from .config import ScriptedConfig
 from .random_learner import FixedPolicyLearners
 
 __all__ = ["ScriptedConfig", "ScriptedLearners"]
-
-
-@dataclass(frozen=True)
-class ScriptedConfig(LearnerConfig):
-    """A fixed, hand-written policy (see the module docstring)."""
-
-    KIND: ClassVar[str] = "scripted"
-
-    policy: str = param(
-        "constant",
-        doc="constant: repeat `action`; nearest_landmark: head for the closest landmark",
-        choices=("constant", "nearest_landmark"),
-    )
-    action: tuple[float, ...] = param(
-        (0.001, 0.0),
-        doc="the constant action (agent i takes its first act_dims[i] numbers), each in [-1, 1]",
-        ge=-1.0,
-        le=1.0,
-    )
-    n_landmarks: int = param(3, doc="nearest_landmark: landmark (x, y) pairs in the state", gt=0)
-    landmark_offset: int = param(
-        0, doc="nearest_landmark: column of the first landmark's x in the local state", ge=0
-    )
-    gain: float = param(10.0, doc="nearest_landmark: action = clip(gain * (l - p))", gt=0.0)
-
-    def _check(self) -> None:
-        if not self.action:
-            raise FieldError("action", "needs at least one number")
 
 
 class ScriptedLearners(FixedPolicyLearners):

@@ -8,20 +8,10 @@ i's local copies ``phi^j_{n - tau_ij(n)}`` of their policies, reaching only the 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import ClassVar
-
 from .actor_critic import ActorCriticLearners
-from .config import ActorCriticConfig
+from .config import ThreeDpgConfig
 
 __all__ = ["ThreeDpg", "ThreeDpgConfig"]
-
-
-@dataclass(frozen=True)
-class ThreeDpgConfig(ActorCriticConfig):
-    """3DPG with the paper's hyper-parameters (Appendix B) and the authors' code defaults."""
-
-    KIND: ClassVar[str] = "3dpg"
 
 
 class ThreeDpg(ActorCriticLearners):

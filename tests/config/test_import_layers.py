@@ -30,6 +30,13 @@ def _imported_by(code: str) -> set[str]:
         ("import channels", {"torch", "cosim", "learners"}),
         ("import learners", {"simpy", "numba", "cosim"}),
         *[(f"import {m}", {"torch", *RUN_LAYER}) for m in CONFIG_LAYER],
+        # validating a learning scenario reads the learner configs, not their torch code
+        (
+            "from cosim.scenario import load_scenario\n"
+            "load_scenario('scenarios/paper_exp2.yaml')",
+            {"torch", "simpy", *RUN_LAYER},
+        ),
+        ("import learners", {"torch"}),  # the configs load with the package, the rest lazily
         # validating a network-only scenario needs neither torch nor the run code
         (
             "from cosim.scenario import scenario_from_dict\n"
