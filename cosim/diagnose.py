@@ -82,7 +82,9 @@ def diagnose_run(run: Any, episodes: int = 100) -> dict[str, float]:
             acts.append(np.concatenate(a))
             res = task.step(a)
             rewards.append(float(res.rewards.mean()))
-            cover.append(math.exp(-coverage_distance(task.agents, task.landmarks)))
+            cover.append(
+                math.exp(-coverage_distance(task.agents, task.landmarks) / sc.task.coverage_scale)
+            )
             angles.append(mean_pairwise_angle(task.headings))
             st = res.next_states
         rng.bit_generator.state = start  # the same episode, its first action shrunk

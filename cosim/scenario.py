@@ -409,11 +409,16 @@ def upgrade_stored(data: dict[str, Any]) -> dict[str, Any]:
 
 
 def same_scenario(stored: str | dict[str, Any], sc: Scenario) -> bool:
-    """Whether a stored resolved scenario (YAML text or data, any version) is ``sc``."""
+    """Whether a stored resolved scenario (YAML text or data, any version) is ``sc``, both
+    read in today's form (fields added since a run was written take their defaults)."""
     data = yaml.safe_load(stored) if isinstance(stored, str) else stored
     if not isinstance(data, dict):
         return False
-    return upgrade_stored(data) == yaml.safe_load(dump_scenario(sc))
+    try:  # in today's form: a field added since, with its default, is no difference
+        then = dump_scenario(scenario_from_dict(upgrade_stored(data)))
+    except ConfigError:
+        return False
+    return yaml.safe_load(then) == yaml.safe_load(dump_scenario(sc))
 
 
 def traffic_sizes(sc: Scenario, traffic: TrafficConfig) -> list[Any]:

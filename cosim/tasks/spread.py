@@ -6,8 +6,10 @@ agent's position, which is then clipped to the square. There is no physics, no s
 collision penalty (unlike MPE `simple_spread`). The reward is global (every agent gets the
 same number):
 
-    r = exp(-mean_k min_i |p_i - l_k|)                       (coverage)
-    r = exp(-mean_k min_i |p_i - l_k|) * exp(-angle)         (coordination=True, the paper's)
+    r = exp(-mean_k min_i |p_i - l_k| / s)                   (coverage)
+    r = exp(-mean_k min_i |p_i - l_k| / s) * exp(-angle)     (coordination=True, the paper's)
+
+with the distance scale s = `coverage_scale`, 1 in the paper.
 
 Order of operations in `step`: clip actions to [-1, 1] -> scale to displacements -> update
 headings -> move -> clip positions -> count the step -> reward on the *new* positions and
@@ -87,6 +89,12 @@ class SpreadConfig(TaskConfig):
     coordination: bool = param(
         True, doc="multiply the reward by exp(-angle between agents' headings) (paper's)"
     )
+    coverage_scale: float = param(
+        1.0,
+        doc="distance scale s of the coverage factor exp(-d / s); 1: the paper's; a smaller "
+        "s makes reaching the landmarks pay more sharply",
+        gt=0.0,
+    )
     reset_agents: bool = param(
         True, doc="redraw agent positions and headings every epoch, not only landmarks"
     )
@@ -156,10 +164,14 @@ def _pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def spread_reward(
-    agents: np.ndarray, landmarks: np.ndarray, headings: np.ndarray, coordination: bool
+    agents: np.ndarray,
+    landmarks: np.ndarray,
+    headings: np.ndarray,
+    coordination: bool,
+    scale: float = 1.0,
 ) -> float:
     """The global reward of one state (see the module docstring)."""
-    r = np.exp(-coverage_distance(agents, landmarks))
+    r = np.exp(-coverage_distance(agents, landmarks) / scale)
     if coordination:
         r *= np.exp(-mean_pairwise_angle(headings))
     return float(r)
@@ -254,7 +266,13 @@ class SpreadTask:
         self._headings[moved] = disp[moved] / norm[moved, None]
         self._agents = np.clip(self._agents + disp, -1.0, 1.0)
         self._t += 1
-        r = spread_reward(self._agents, self._landmarks, self._headings, self.cfg.coordination)
+        r = spread_reward(
+            self._agents,
+            self._landmarks,
+            self._headings,
+            self.cfg.coordination,
+            self.cfg.coverage_scale,
+        )
         self._done = self._t >= self.cfg.horizon
         rewards = np.full(self.cfg.n_agents, r, dtype=np.float64)
         return StepResult(self._observe(), rewards, self._done)

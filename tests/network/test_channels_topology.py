@@ -211,3 +211,19 @@ def test_configs_stored_in_the_flat_form_still_match(kind: str) -> None:
     assert same_scenario(yaml.safe_dump(stored), sc)
     stored["network"]["topology"]["n_agents"] = 5
     assert not same_scenario(stored, sc)
+
+
+def test_a_config_stored_before_a_field_was_added_is_the_same_scenario() -> None:
+    """A field added later with a default (here the spread task's coverage scale) is no
+    difference to a checkpoint or finished run written without it; another value is."""
+    import yaml
+
+    from cosim.scenario import dump_scenario, same_scenario, scenario_from_dict
+
+    sc = scenario_from_dict({"task": {"kind": "spread"}, "learner": {"kind": "random"}})
+    stored = yaml.safe_load(dump_scenario(sc))
+    del stored["task"]["coverage_scale"], stored["learner"]["replay_capacity"]
+    assert same_scenario(stored, sc)
+    stored["task"]["coverage_scale"] = 0.5
+    assert not same_scenario(stored, sc)
+    assert not same_scenario({"task": {"kind": "no_such_task"}}, sc)

@@ -241,3 +241,19 @@ def test_step_before_reset_and_bad_actions() -> None:
         task.step([np.zeros(2)])
     with pytest.raises(ValueError, match="set_state: positions"):
         task.set_state([[0.0, 2.0], [0.0, 0.0]], [[0.0, 0.0]] * 3)
+
+
+def test_the_coverage_scale_sharpens_the_coverage_factor() -> None:
+    agents = np.array([[0.0, 0.0], [1.0, 1.0]])
+    landmarks = np.array([[0.1, 0.0], [0.0, -0.2], [-0.3, 0.0]])
+    heads = np.array([[1.0, 0.0]] * 2)
+    paper = spread_reward(agents, landmarks, heads, False)
+    assert spread_reward(agents, landmarks, heads, False, 1.0) == paper  # the default, exactly
+    assert spread_reward(agents, landmarks, heads, False, 0.25) == pytest.approx(math.exp(-0.8))
+    task = SpreadTask(SpreadConfig(coordination=False, coverage_scale=0.25))
+    task.reset(np.random.default_rng(3))
+    res = task.step([np.zeros(2), np.zeros(2)])
+    d = coverage_distance(task.agents, task.landmarks)
+    np.testing.assert_allclose(res.rewards, math.exp(-d / 0.25), rtol=1e-12)
+    with pytest.raises(ValueError, match=r"^coverage_scale: must be > 0.0"):
+        SpreadConfig(coverage_scale=0.0)
