@@ -180,8 +180,11 @@ class Killed:
 @pytest.fixture(scope="module")
 def killed_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, list[Killed]]:
     """``cosim run`` of each scenario, started at once (two per kind) and killed at its
-    fractions of the run. Each kill time is measured in the run's own checkpoint intervals
-    (the time between its first two checkpoints), so a loaded machine does not move it."""
+    fractions of the run. A kill time is measured in the run's own progress: f n intervals
+    (n: its checkpoint intervals, at least one) after its first checkpoint, the whole
+    intervals counted in checkpoints written and the fraction of the last one at the pace of
+    its intervals so far, and at the latest when the next checkpoint appears; so a loaded
+    machine, slow or uneven, cannot push the kill past the end of the run."""
     tmp = tmp_path_factory.mktemp("killed")
     runs = {
         kind: [
@@ -195,7 +198,7 @@ def killed_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, list[Kill
         for kind, rs in runs.items()
         for r in rs
     ]
-    seen: dict[Path, list[float]] = {r.out: [] for _, r, _ in todo}  # first two checkpoints
+    seen: dict[Path, list[float]] = {r.out: [] for _, r, _ in todo}  # when each part appeared
     try:
         deadline = time.monotonic() + 120
         while any(proc.poll() is None for _, _, proc in todo):
@@ -205,11 +208,15 @@ def killed_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, list[Kill
                 times = seen[r.out]
                 if proc.poll() is not None:
                     continue
-                if len(times) < 2 and _parts(r.out) > len(times):
+                while _parts(r.out) > len(times):
                     times.append(now)
-                if len(times) == 2:
-                    scale = max(1.0, r.frac * _intervals(kind))
-                    if now >= times[0] + scale * (times[1] - times[0]):
+                where = max(1.0, r.frac * _intervals(kind))  # intervals after the first
+                k = 1 + int(where)  # checkpoints written when the last stretch starts
+                if len(times) > k:  # the next checkpoint is there: now, at the latest
+                    os.killpg(proc.pid, signal.SIGKILL)
+                elif len(times) == k:
+                    pace = (times[-1] - times[0]) / (k - 1)
+                    if now >= times[-1] + (where - int(where)) * pace:
                         os.killpg(proc.pid, signal.SIGKILL)
             time.sleep(0.002)
     finally:
