@@ -32,8 +32,7 @@ def _imported_by(code: str) -> set[str]:
         *[(f"import {m}", {"torch", *RUN_LAYER}) for m in CONFIG_LAYER],
         # validating a learning scenario reads the learner configs, not their torch code
         (
-            "from cosim.scenario import load_scenario\n"
-            "load_scenario('scenarios/paper_exp2.yaml')",
+            "from cosim.scenario import load_scenario\nload_scenario('scenarios/paper_exp2.yaml')",
             {"torch", "simpy", *RUN_LAYER},
         ),
         ("import learners", {"torch"}),  # the configs load with the package, the rest lazily

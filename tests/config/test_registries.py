@@ -57,9 +57,7 @@ def test_a_schedule_kind_defined_twice_is_refused() -> None:
 
 
 def test_a_learner_kind_defined_twice_is_refused() -> None:
-    with pytest.raises(
-        TypeError, match=_message("random", r"learners\.config\.RandomConfig")
-    ):
+    with pytest.raises(TypeError, match=_message("random", r"learners\.config\.RandomConfig")):
 
         @dataclass(frozen=True)
         class _Mine(LearnerConfig):
