@@ -34,6 +34,7 @@ __all__ = [
     "FieldError",
     "check_bounds",
     "check_fields",
+    "kind_class",
     "meta",
     "param",
     "register",
@@ -170,21 +171,31 @@ def _is_config(tp: Any) -> bool:
     return isinstance(tp, type) and dataclasses.is_dataclass(tp)
 
 
-def _nested(cls: type, value: dict[str, Any], path: str) -> Any:
-    """A nested config given as a dict: the kind it names when ``cls`` is a registry base."""
-    data = dict(value)
+def kind_class(cls: type, data: dict[str, Any]) -> type:
+    """The class a mapping of ``cls`` describes, taking its ``kind`` key out of ``data``: for
+    a registry base, the kind it names (or the base's ``DEFAULT_KIND``); for a kind, itself
+    (a ``kind`` given must be its own). The one reading of ``kind`` for code and YAML alike."""
     registry = getattr(cls, "registry", None)
     if isinstance(registry, dict) and not getattr(cls, "KIND", ""):
         kind = data.pop("kind", getattr(cls, "DEFAULT_KIND", None))
-        if kind not in registry:
-            raise FieldError(
-                f"{path}.kind", f"unknown kind {kind!r} (one of {', '.join(sorted(registry))})"
-            )
-        cls = registry[kind]
-    elif "kind" in data and data.pop("kind") != getattr(cls, "KIND", None):
-        raise FieldError(f"{path}.kind", f"must be {getattr(cls, 'KIND', None)!r}")
+        known = ", ".join(sorted(registry))
+        if kind is None:
+            raise FieldError("kind", f"is required (one of {known})")
+        if not isinstance(kind, str) or kind not in registry:
+            raise FieldError("kind", f"unknown kind {kind!r} (one of {known})")
+        return registry[kind]
+    if "kind" in data and getattr(cls, "KIND", None):
+        if data["kind"] != cls.KIND:  # type: ignore[attr-defined]
+            raise FieldError("kind", f"must be {cls.KIND!r}, got {data['kind']!r}")  # type: ignore[attr-defined]
+        data.pop("kind")
+    return cls
+
+
+def _nested(cls: type, value: dict[str, Any], path: str) -> Any:
+    """A nested config given as a dict (the kind it names when ``cls`` is a registry base)."""
+    data = dict(value)
     try:
-        return cls(**data)
+        return kind_class(cls, data)(**data)
     except FieldError as exc:  # the nested config's field, seen from this one
         raise FieldError(f"{path}.{exc.path}", exc.problem) from None
     except TypeError as exc:  # an unknown or missing key

@@ -156,6 +156,19 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _evaluation_args(sp: argparse.ArgumentParser, what: str) -> None:
+    """``--eval-episodes`` and ``--workers`` of the commands that evaluate final learners."""
+    sp.add_argument("--eval-episodes", type=int, default=0, help=f"{what} (0: off)")
+    sp.add_argument("--workers", type=int, default=1, help="processes for the evaluations")
+
+
+def _check_evaluation_args(args: argparse.Namespace) -> None:
+    if args.eval_episodes < 0:
+        raise ConfigError("--eval-episodes", "must be >= 0")
+    if args.workers < 1:
+        raise ConfigError("--workers", "must be >= 1")
+
+
 def _counts(text: str, flag: str) -> list[int]:
     """``"2"`` or ``"2,8"``: positive integers (one benchmark line each)."""
     try:
@@ -199,11 +212,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 def cmd_report(args: argparse.Namespace) -> int:
     from cosim.report import write_report
 
-    for name in ("baseline_episodes", "eval_episodes"):
-        if getattr(args, name) < 0:
-            raise ConfigError("--" + name.replace("_", "-"), "must be >= 0")
-    if args.workers < 1:
-        raise ConfigError("--workers", "must be >= 1")
+    if args.baseline_episodes < 0:
+        raise ConfigError("--baseline-episodes", "must be >= 0")
+    _check_evaluation_args(args)
     out = write_report(
         [Path(d) for d in args.dir],
         Path(args.out) if args.out else None,
@@ -218,10 +229,7 @@ def cmd_report(args: argparse.Namespace) -> int:
 def cmd_pack(args: argparse.Namespace) -> int:
     from cosim.pack import pack_sweep
 
-    if args.eval_episodes < 0:
-        raise ConfigError("--eval-episodes", "must be >= 0")
-    if args.workers < 1:
-        raise ConfigError("--workers", "must be >= 1")
+    _check_evaluation_args(args)
     say = None if args.quiet else (lambda line: print(line, file=sys.stderr))
     n = pack_sweep(
         Path(args.dir),
@@ -350,13 +358,7 @@ def parser() -> argparse.ArgumentParser:
         default=BASELINE_EPISODES,
         help=f"episodes per baseline policy (default {BASELINE_EPISODES}; 0: no baselines)",
     )
-    sp.add_argument(
-        "--eval-episodes",
-        type=int,
-        default=0,
-        help="evaluate every run's final learners on this many noise-free episodes (0: off)",
-    )
-    sp.add_argument("--workers", type=int, default=1, help="processes for the evaluations")
+    _evaluation_args(sp, "evaluate every run's final learners on this many noise-free episodes")
     sp.set_defaults(func=cmd_report)
 
     sp = sub.add_parser(
@@ -364,13 +366,7 @@ def parser() -> argparse.ArgumentParser:
     )
     sp.add_argument("dir", help="the sweep directory")
     sp.add_argument("dest", help="a new directory for the packed sweep")
-    sp.add_argument(
-        "--eval-episodes",
-        type=int,
-        default=0,
-        help="evaluate each run's final learners on this many episodes first, and keep it",
-    )
-    sp.add_argument("--workers", type=int, default=1, help="processes for the evaluations")
+    _evaluation_args(sp, "evaluate each run's final learners on this many episodes first, kept")
     sp.add_argument("--quiet", action="store_true", help="no progress lines")
     sp.set_defaults(func=cmd_pack)
 

@@ -23,7 +23,7 @@ from typing import Any, get_args, get_origin
 
 import yaml
 
-from channels.fields import ConfigError, FieldError, check_bounds
+from channels.fields import ConfigError, FieldError, check_bounds, kind_class
 
 
 class _StrictLoader(yaml.SafeLoader):
@@ -216,20 +216,10 @@ def build(cls: type, data: Any, path: str = "") -> Any:
     if not isinstance(data, Mapping):
         raise ConfigError(path, f"must be a mapping, got {data!r}")
     data = dict(data)
-    reg = _registry(cls)
-    if reg is not None and not getattr(cls, "KIND", ""):
-        kind = data.pop("kind", getattr(cls, "DEFAULT_KIND", None))
-        if kind is None:
-            raise ConfigError(_join(path, "kind"), f"is required (one of {', '.join(sorted(reg))})")
-        if not isinstance(kind, str) or kind not in reg:
-            raise ConfigError(
-                _join(path, "kind"), f"unknown kind {kind!r} (one of {', '.join(sorted(reg))})"
-            )
-        cls = reg[kind]
-    elif "kind" in data and getattr(cls, "KIND", None):
-        if data["kind"] != cls.KIND:
-            raise ConfigError(_join(path, "kind"), f"must be {cls.KIND!r}, got {data['kind']!r}")
-        data.pop("kind")
+    try:
+        cls = kind_class(cls, data)
+    except FieldError as exc:
+        raise _absolute(exc, path) from None
     hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
     unknown = sorted(set(data) - set(fields), key=str)  # YAML keys need not be strings

@@ -29,8 +29,11 @@ from cosim.rundir import AOI, CONFIG, EPOCHS, EVALUATIONS, SUMMARY, SweepDir
 
 __all__ = ["KEPT", "pack_sweep"]
 
-KEPT = (CONFIG, EPOCHS, AOI, EVALUATIONS, SUMMARY)
-"""The files of a run that a packed sweep keeps (summary last: the completion mark)."""
+COPIED = (CONFIG, EPOCHS, AOI)
+"""The files of a run that a packed sweep copies as they are."""
+KEPT = (*COPIED, EVALUATIONS, SUMMARY)
+"""Every file of a packed run: the copies, the evaluations that hold, then the summary (last:
+the completion mark)."""
 
 
 def pack_sweep(
@@ -61,10 +64,9 @@ def pack_sweep(
     try:
         for e, run in runs:
             (tmp / e.id).mkdir(parents=True, exist_ok=True)
-            for name in KEPT:
-                f = run.path / name
-                if name not in (EVALUATIONS, SUMMARY) and f.is_file():
-                    shutil.copyfile(f, tmp / e.id / name)
+            for name in COPIED:
+                if (run.path / name).is_file():
+                    shutil.copyfile(run.path / name, tmp / e.id / name)
             kept = _evaluations(run, fresh.get(e.id), eval_episodes)
             if kept:
                 write_json(tmp / e.id / EVALUATIONS, kept)

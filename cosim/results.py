@@ -67,6 +67,8 @@ class Run:
     """The resolved scenario (``config.yaml``)."""
     summary: dict[str, Any]
     """``summary.json``: timings, AoI per series, availability per agent, final rewards."""
+    _digest: tuple[tuple[int, int], str] | None = field(default=None, repr=False, compare=False)
+    """The last digest of ``learners.pt``, with the (size, mtime) it was taken at."""
 
     @property
     def steps(self) -> int:
@@ -181,15 +183,21 @@ class Run:
         return [e for e in data if isinstance(e, dict)] if isinstance(data, list) else []
 
     def learners_digest(self) -> str | None:
-        """SHA-256 of ``learners.pt`` (None: the run has none)."""
+        """SHA-256 of ``learners.pt`` (None: the run has none); hashed again only when the
+        file's size or modification time changed."""
         path = self.files.learners
-        if not path.is_file():
+        try:
+            st = path.stat()
+        except FileNotFoundError:
             return None
-        h = hashlib.sha256()
-        with path.open("rb") as fh:
-            for block in iter(lambda: fh.read(1 << 20), b""):
-                h.update(block)
-        return h.hexdigest()
+        stamp = (st.st_size, st.st_mtime_ns)
+        if self._digest is None or self._digest[0] != stamp:
+            h = hashlib.sha256()
+            with path.open("rb") as fh:
+                for block in iter(lambda: fh.read(1 << 20), b""):
+                    h.update(block)
+            self._digest = (stamp, h.hexdigest())
+        return self._digest[1]
 
     def availability(self) -> list[float]:
         """Fraction of steps whose global tuple is complete, per agent."""
@@ -411,8 +419,8 @@ def _evaluate_at(path: str, episodes: int) -> float:
 def evaluate_runs(runs: Sequence[Run], episodes: int, workers: int = 1) -> list[float]:
     """:meth:`Run.evaluate` of every run, in ``workers`` processes when > 1 (each keeps its
     figure in the run's ``evaluations.json``; kept ones are read back, not recomputed)."""
-    todo = [k for k, r in enumerate(runs) if r.evaluation(episodes) is None]
     out = [r.evaluation(episodes) for r in runs]
+    todo = [k for k, v in enumerate(out) if v is None]
     if workers > 1 and len(todo) > 1:
         import concurrent.futures as cf
         import multiprocessing
