@@ -76,8 +76,8 @@ def _score(task_cfg: Any, learner_cfg: Any, episodes: int, seed: int) -> np.ndar
         task.close()
 
 
-def _greedy(task_cfg: Any) -> tuple[Any, Any] | None:
-    """(task, scripted nearest-landmark config) for a spread task, else None."""
+def _landmark_policy(task_cfg: Any, policy: str) -> tuple[Any, Any] | None:
+    """(task, scripted ``policy`` config) for a spread task, else None."""
     from cosim.tasks.spread import AUTHORS_LAYOUT, SpreadConfig
     from learners.config import ScriptedConfig
 
@@ -87,7 +87,7 @@ def _greedy(task_cfg: Any) -> tuple[Any, Any] | None:
         task_cfg = dataclasses.replace(task_cfg, observation=AUTHORS_LAYOUT + task_cfg.observation)
     gain = 1.0 / task_cfg.max_displacement
     cfg = ScriptedConfig(
-        policy="nearest_landmark",
+        policy=policy,
         n_landmarks=task_cfg.n_landmarks,
         landmark_offset=int(task_cfg.column_of("landmarks") or 0),
         gain=gain,
@@ -129,9 +129,11 @@ def baseline_configs(task_cfg: Any) -> dict[str, tuple[Any, Any]]:
         "random": (task_cfg, RandomConfig()),
         "stand still": (task_cfg, ScriptedConfig(policy="constant", action=still)),
     }
-    greedy = _greedy(task_cfg)
+    greedy = _landmark_policy(task_cfg, "nearest_landmark")
     if greedy is not None:
         out["nearest landmark"] = greedy
+        if task_cfg.n_agents > 1:
+            out["own landmark"] = _landmark_policy(task_cfg, "own_landmark")  # type: ignore[assignment]
     return out
 
 

@@ -338,6 +338,7 @@ _BASELINE_STYLES = {
     "stand still": "--",
     "best constant": "-.",
     "nearest landmark": (0, (5, 1, 1, 1, 1, 1)),
+    "own landmark": (0, (1, 2)),
 }
 
 

@@ -276,9 +276,9 @@ def _check_scripted(task: Any, learner: Any) -> None:
     if learner is None:  # a network-only scenario: no learner module to load
         return
     from cosim.tasks.spread import SpreadConfig
-    from learners.config import ScriptedConfig
+    from learners.config import LANDMARK_POLICIES, ScriptedConfig
 
-    if not (isinstance(learner, ScriptedConfig) and learner.policy == "nearest_landmark"):
+    if not (isinstance(learner, ScriptedConfig) and learner.policy in LANDMARK_POLICIES):
         return
     if not isinstance(task, SpreadConfig):
         return  # another task: the learner's own size check is all we can do
@@ -286,7 +286,7 @@ def _check_scripted(task: Any, learner: Any) -> None:
     if col is None:
         raise ConfigError(
             "learner.policy",
-            f"nearest_landmark reads the landmarks from the local state, but "
+            f"{learner.policy} reads the landmarks from the local state, but "
             f"task.observation {list(task.observation)} has no 'landmarks'",
         )
     if learner.landmark_offset != col:

@@ -27,6 +27,7 @@ from typing import Any, ClassVar
 from channels.fields import ConfigBase, FieldError, meta, param, register
 
 __all__ = [
+    "LANDMARK_POLICIES",
     "ActorCriticConfig",
     "ConfigBase",
     "DdpgConfig",
@@ -269,6 +270,10 @@ class RandomConfig(LearnerConfig):
     IMPLEMENTED_IN: ClassVar[str] = "learners.random_learner"
 
 
+LANDMARK_POLICIES = ("nearest_landmark", "own_landmark")
+"""The scripted policies that read landmark positions from the local state."""
+
+
 @dataclass(frozen=True)
 class ScriptedConfig(LearnerConfig):
     """A fixed, hand-written policy (see the module docstring)."""
@@ -278,8 +283,9 @@ class ScriptedConfig(LearnerConfig):
 
     policy: str = param(
         "constant",
-        doc="constant: repeat `action`; nearest_landmark: head for the closest landmark",
-        choices=("constant", "nearest_landmark"),
+        doc="constant: repeat `action`; nearest_landmark: head for the closest landmark; "
+        "own_landmark: agent i heads for landmark i (mod the count), a fixed assignment",
+        choices=("constant", "nearest_landmark", "own_landmark"),
     )
     action: tuple[float, ...] = param(
         (0.001, 0.0),
@@ -287,11 +293,11 @@ class ScriptedConfig(LearnerConfig):
         ge=-1.0,
         le=1.0,
     )
-    n_landmarks: int = param(3, doc="nearest_landmark: landmark (x, y) pairs in the state", gt=0)
+    n_landmarks: int = param(3, doc="landmark policies: landmark (x, y) pairs in the state", gt=0)
     landmark_offset: int = param(
-        0, doc="nearest_landmark: column of the first landmark's x in the local state", ge=0
+        0, doc="landmark policies: column of the first landmark's x in the local state", ge=0
     )
-    gain: float = param(10.0, doc="nearest_landmark: action = clip(gain * (l - p))", gt=0.0)
+    gain: float = param(10.0, doc="landmark policies: action = clip(gain * (l - p))", gt=0.0)
 
     def _check(self) -> None:
         if not self.action:

@@ -13,6 +13,10 @@ plainly (see ``cosim/tasks/spread.py``):
   ``action = clip(gain * (l - p), -1, 1)``; ``gain = 1 / max_displacement`` (10 for the
   paper's task) stops exactly on a landmark within reach. A greedy rule that ignores
   the other agents.
+- ``own_landmark``: agent i heads for landmark i (mod ``n_landmarks``), with the same
+  action rule: a fixed assignment agreed in advance, the convention that removes the greedy
+  rule's collisions without any exchange. Where there are as many landmarks as agents it
+  is what a learned assignment can be read against (an assignment by distance scores more).
 
 Neither uses randomness or exploration noise. Like the random baseline they keep the
 replay bookkeeping (so data-age analytics work) and exchange empty policies.
@@ -26,10 +30,10 @@ import numpy as np
 
 from channels.fields import FieldError
 
-from .config import ScriptedConfig
+from .config import LANDMARK_POLICIES, ScriptedConfig
 from .random_learner import FixedPolicyLearners
 
-__all__ = ["ScriptedConfig", "ScriptedLearners"]
+__all__ = ["LANDMARK_POLICIES", "ScriptedConfig", "ScriptedLearners"]
 
 
 class ScriptedLearners(FixedPolicyLearners):
@@ -46,7 +50,7 @@ class ScriptedLearners(FixedPolicyLearners):
             raise FieldError(
                 "action", f"has {len(cfg.action)} numbers but an agent acts in {self.max_act}"
             )
-        if cfg.policy == "nearest_landmark":
+        if cfg.policy in LANDMARK_POLICIES:
             need = cfg.landmark_offset + 2 * cfg.n_landmarks
             if min(self.obs_dims) < need:
                 raise FieldError(
@@ -56,7 +60,7 @@ class ScriptedLearners(FixedPolicyLearners):
                     f"{min(self.obs_dims)}",
                 )
             if min(self.act_dims) < 2:
-                raise FieldError("policy", "nearest_landmark needs 2 action numbers per agent")
+                raise FieldError("policy", f"{cfg.policy} needs 2 action numbers per agent")
         self._constant = np.asarray(cfg.action, dtype=np.float32)
 
     def act(self, local_states: Sequence[np.ndarray], explore: bool) -> list[np.ndarray]:
@@ -66,10 +70,13 @@ class ScriptedLearners(FixedPolicyLearners):
             return [self._constant[:dim].copy() for dim in self.act_dims]
         cfg, out = self.cfg, []
         lo = cfg.landmark_offset
-        for s, dim in zip(local_states, self.act_dims, strict=True):
+        for i, (s, dim) in enumerate(zip(local_states, self.act_dims, strict=True)):
             rel = np.asarray(s, dtype=np.float64)[lo : lo + 2 * cfg.n_landmarks].reshape(-1, 2)
-            near = rel[int(np.argmin(np.einsum("ij,ij->i", rel, rel)))]
+            if cfg.policy == "own_landmark":
+                target = rel[i % cfg.n_landmarks]
+            else:
+                target = rel[int(np.argmin(np.einsum("ij,ij->i", rel, rel)))]
             a = np.zeros(dim, dtype=np.float32)
-            a[:2] = np.clip(cfg.gain * near, -1.0, 1.0)
+            a[:2] = np.clip(cfg.gain * target, -1.0, 1.0)
             out.append(a)
         return out

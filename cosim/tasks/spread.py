@@ -26,8 +26,10 @@ move, with continuous actions the angle term is the angle between the actions ju
 Epochs: `reset` draws new landmarks uniformly in the square every epoch. The paper only says
 landmarks are reset; by default agents are redrawn too (as in MPE, so epochs are i.i.d. and
 per-epoch rewards are comparable). With `reset_agents=False` agents keep their position and
-heading across epochs (drawn once, at the first reset). Draw order from the reset rng:
-agents (when drawn), then landmarks. `step` uses no randomness.
+heading across epochs (drawn once, at the first reset). With `landmark_positions` given, the
+landmarks stay at those points in every epoch (stations at known places: the task is then
+who covers which, not where the landmarks are) and no landmark draws are made. Draw order
+from the reset rng: agents (when drawn), then landmarks. `step` uses no randomness.
 
 Observation layout (`observation`, components concatenated in the order given):
 - "landmarks": l_k - p_i for every landmark k (2 * n_landmarks numbers)
@@ -98,6 +100,13 @@ class SpreadConfig(TaskConfig):
     reset_agents: bool = param(
         True, doc="redraw agent positions and headings every epoch, not only landmarks"
     )
+    landmark_positions: tuple[float, ...] = param(
+        (),
+        doc="fixed landmarks as [x0, y0, x1, y1, ...] in [-1, 1], one pair per landmark, the "
+        "same every epoch; empty (the paper's): redrawn uniformly every epoch",
+        ge=-1.0,
+        le=1.0,
+    )
     observation: tuple[str, ...] = param(
         AUTHORS_LAYOUT,
         doc="local state components, in order (see module docstring)",
@@ -111,6 +120,19 @@ class SpreadConfig(TaskConfig):
             raise FieldError("observation", f"repeated component in {self.observation}")
         if self.obs_dim() < 1:
             raise FieldError("observation", f"{self.observation} is empty for one agent")
+        given = len(self.landmark_positions)
+        if given and given != 2 * self.n_landmarks:
+            raise FieldError(
+                "landmark_positions",
+                f"needs 2 numbers per landmark ({2 * self.n_landmarks} for n_landmarks "
+                f"{self.n_landmarks}), got {given}",
+            )
+
+    def fixed_landmarks(self) -> np.ndarray | None:
+        """The fixed landmark positions [L, 2], or None when they are redrawn every epoch."""
+        if not self.landmark_positions:
+            return None
+        return np.asarray(self.landmark_positions, dtype=np.float64).reshape(-1, 2)
 
     def _sizes(self) -> dict[str, int]:
         return {
@@ -218,7 +240,8 @@ class SpreadTask:
         if self._agents is None or self.cfg.reset_agents:
             self._agents = rng.uniform(-1.0, 1.0, size=(n, 2))
             self._headings = np.tile([1.0, 0.0], (n, 1))
-        self._landmarks = rng.uniform(-1.0, 1.0, size=(m, 2))
+        fixed = self.cfg.fixed_landmarks()
+        self._landmarks = rng.uniform(-1.0, 1.0, size=(m, 2)) if fixed is None else fixed
         self._t = 0
         self._done = False
         return self._observe()

@@ -186,7 +186,13 @@ def test_baselines_variance_and_posthoc_evaluation(
     out, _ = report
     rep = write_report(out, tmp_path / "b", baseline_episodes=40, eval_episodes=6)
     b = pd.read_csv(rep / "baselines.csv").set_index("baseline")
-    assert list(b.index) == ["random", "stand still", "nearest landmark", "best constant"]
+    assert list(b.index) == [
+        "random",
+        "stand still",
+        "nearest landmark",
+        "own landmark",
+        "best constant",
+    ]
     assert (b["episodes"] == 40).all() and b["group"].nunique() == 1
     # stand still, scored by hand on the same episodes
     task, rng, per_episode = SpreadTask(SpreadConfig()), baseline_rng(0), []
@@ -210,7 +216,7 @@ def test_baselines_variance_and_posthoc_evaluation(
     assert "## Training variance" in md
     # learning speed: one column per baseline level, the epoch or nothing
     speed = pd.read_csv(rep / "learning_speed.csv").set_index("label")
-    assert len(speed.columns) == 5 and "## Learning speed" in md
+    assert len(speed.columns) == 6 and "## Learning speed" in md
     assert speed.columns[-1].startswith("0.9 x lowest final (") and speed.iloc[:, -1].notna().all()
     assert speed.columns[0] == f"random ({b.loc['random', 'reward']:.3f})"
     still = f"stand still ({b.loc['stand still', 'reward']:.3f})"

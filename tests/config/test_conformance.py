@@ -56,11 +56,18 @@ def test_every_task_kind_conforms(kind: str) -> None:
 
 
 @pytest.mark.parametrize("n", [4, 8])
-def test_the_many_agent_spread_settings_conform(n: int) -> None:
-    """The settings of the many-agent studies: as many landmarks as agents, coverage."""
+@pytest.mark.parametrize("fixed", [False, True])
+def test_the_many_agent_spread_settings_conform(n: int, fixed: bool) -> None:
+    """The settings of the many-agent studies: as many landmarks as agents, coverage, the
+    landmarks redrawn every epoch or fixed (scenarios/multihop_study.yaml)."""
+    grid = [(x, y) for y in (-0.5, 0.5) for x in np.linspace(-0.75, 0.75, n // 2)]
     check_task(
         SpreadConfig(
-            n_agents=n, n_landmarks=n, coordination=False, observation=("landmarks", "others")
+            n_agents=n,
+            n_landmarks=n,
+            coordination=False,
+            observation=("landmarks", "others"),
+            landmark_positions=tuple(np.ravel(grid).tolist()) if fixed else (),
         )
     )
 

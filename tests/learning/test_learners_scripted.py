@@ -45,6 +45,33 @@ def test_nearest_landmark_heads_for_the_closest_one() -> None:
     np.testing.assert_allclose(a1, [1.0, -1.0])
 
 
+def test_own_landmark_heads_for_the_agents_own_index_whatever_is_nearer() -> None:
+    cfg = ScriptedConfig(policy="own_landmark", n_landmarks=2, gain=10.0)
+    ln = build_learners(cfg, (4, 4, 4), (2, 2, 2), seed=0)
+    s = np.float32([0.01, 0.02, 0.5, -0.05])  # landmark 0 right here, landmark 1 farther
+    a0, a1, a2 = ln.act([s, s, s], explore=False)
+    np.testing.assert_allclose(a0, [0.1, 0.2], rtol=1e-6)  # agent 0: landmark 0
+    np.testing.assert_allclose(a1, [1.0, -0.5], rtol=1e-6)  # agent 1: landmark 1 (clipped x)
+    np.testing.assert_allclose(a2, a0)  # agent 2: landmark 2 mod 2 = 0
+    check_learners(cfg, obs_dims=(4, 6), act_dims=(2, 2))
+
+
+def test_own_landmark_covers_fixed_stations_without_collisions() -> None:
+    """With as many fixed landmarks as agents, the convention ends on every landmark."""
+    pos = (-0.5, -0.5, 0.5, -0.5, -0.5, 0.5, 0.5, 0.5)
+    tcfg = SpreadConfig(
+        n_agents=4, n_landmarks=4, coordination=False, horizon=40, landmark_positions=pos
+    )
+    task = SpreadTask(tcfg)
+    ln = build_learners(ScriptedConfig(policy="own_landmark", n_landmarks=4), (8,) * 4, (2,) * 4, 0)
+    states = task.reset(np.random.default_rng(2))
+    for _ in range(40):  # 40 steps of 0.1 cross the square
+        res = task.step(ln.act(states, explore=False))
+        states = res.next_states
+    np.testing.assert_allclose(task.agents, np.reshape(pos, (4, 2)), atol=1e-9)
+    assert res.rewards[0] == pytest.approx(1.0)
+
+
 def test_same_seed_same_actions_and_no_training() -> None:
     cfg = ScriptedConfig(policy="nearest_landmark")
     runs = []
@@ -84,6 +111,8 @@ def test_sizes_that_cannot_work_are_refused(cfg, obs, act, field) -> None:
         ),
         ({"policy": "nearest_landmark"}, {"observation": ["others"]}, "learner.policy"),
         ({"policy": "nearest_landmark", "n_landmarks": 2}, {}, "learner.n_landmarks"),
+        ({"policy": "own_landmark"}, {"observation": ["others"]}, "learner.policy"),
+        ({"policy": "own_landmark", "n_landmarks": 2}, {}, "learner.n_landmarks"),
         ({"policy": "teleport"}, {}, "learner.policy"),
     ],
 )

@@ -225,6 +225,9 @@ def test_same_seed_same_trajectory() -> None:
         ({"observation": ("landmarks", "landmarks")}, "observation"),
         ({"observation": ()}, "observation"),
         ({"observation": ("others",), "n_agents": 1}, "observation"),
+        ({"landmark_positions": (0.0, 0.0)}, "landmark_positions"),
+        ({"landmark_positions": (0.0,) * 5}, "landmark_positions"),
+        ({"landmark_positions": (0.0, 0.0, 1.5, 0.0, 0.0, 0.0)}, "landmark_positions"),
     ],
 )
 def test_bad_config_names_the_field(kwargs: dict, field: str) -> None:
@@ -257,3 +260,24 @@ def test_the_coverage_scale_sharpens_the_coverage_factor() -> None:
     np.testing.assert_allclose(res.rewards, math.exp(-d / 0.25), rtol=1e-12)
     with pytest.raises(ValueError, match=r"^coverage_scale: must be > 0.0"):
         SpreadConfig(coverage_scale=0.0)
+
+
+def test_fixed_landmarks_stay_put_and_agents_still_draw_from_the_rng() -> None:
+    pos = (-0.5, -0.5, 0.5, -0.5, 0.0, 0.75)
+    fixed = SpreadConfig(horizon=2, landmark_positions=pos).build()
+    rng = np.random.default_rng(9)
+    starts = []
+    for _ in range(3):
+        fixed.reset(rng)
+        np.testing.assert_array_equal(fixed.landmarks, np.reshape(pos, (3, 2)))
+        starts.append(fixed.agents)
+        fixed.step(ZERO)
+    assert not np.allclose(starts[0], starts[1])
+    # the agents are the reset rng's first draw, as without fixed landmarks
+    drawn = SpreadConfig(horizon=2).build()
+    drawn.reset(np.random.default_rng(9))
+    np.testing.assert_array_equal(starts[0], drawn.agents)
+    # the reward and observation use the fixed points
+    obs = fixed.reset(np.random.default_rng(4))
+    expected = (np.reshape(pos, (3, 2))[None] - fixed.agents[:, None]).reshape(2, -1)
+    np.testing.assert_allclose(np.stack(obs), expected, rtol=1e-6)
