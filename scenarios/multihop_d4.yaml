@@ -1,4 +1,5 @@
-# Networked learning beyond two agents: 3DPG over multi-hop networks with flooding.
+# Networked learning beyond two agents, part D = 4: 3DPG over multi-hop networks with
+# flooding (part D = 8: multihop_d8.yaml; the two are reported together).
 # Task: the spread task's coverage reward with 4 agents and 4 fixed landmarks (stations at
 # (+-0.5, +-0.5), the same every epoch; agents redrawn every epoch), so the agents must
 # split the stations among themselves; observation [landmarks, others] (14 numbers).
@@ -6,9 +7,11 @@
 # Learner: 3DPG with the fast configuration (critic 256-64, batch 64, Polyak 0.05,
 # constant step size 1e-3), 800 epochs of 25 steps (20,000 steps; about 2.5 minutes a run).
 # Network: equal airtime, one policy version (4 fragments of 15,000 bits) then 56 tuples
-# (4 slots of 14); flooding forwards everything it hears.
-#   cosim sweep scenarios/multihop_study.yaml --out runs/multihop --workers 2
-#   cosim report runs/multihop --out docs/results/multihop --eval-episodes 500 --workers 2
+# (4 slots; 15 fit in one); flooding forwards what it hears.
+#   cosim sweep scenarios/multihop_d4.yaml --out runs/multihop_d4 --workers 2
+#   cosim sweep scenarios/multihop_d8.yaml --out runs/multihop_d8 --workers 2
+#   cosim report runs/multihop_d4 runs/multihop_d8 --out docs/results/multihop \
+#       --eval-episodes 500 --workers 2
 # Labels: "D, topology, routing, lambda" of the run; "kind=..." names a learner other than 3DPG.
 name: multihop-study
 seed: 0
