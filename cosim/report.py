@@ -315,7 +315,18 @@ def _figure(rows: int = 1, cols: int = 1, size: tuple[float, float] = (7.0, 4.0)
 
 
 def _save(fig: Any, path: Path) -> None:
-    fig.savefig(path, dpi=110, format="png")
+    fig.savefig(path, dpi=110, format="png", bbox_inches="tight")
+
+
+LEGEND_INSIDE = 8
+"""Legends with more entries go beside the axes, where they hide no curve."""
+
+
+def _legend(ax: Any) -> None:
+    if len(ax.get_legend_handles_labels()[1]) > LEGEND_INSIDE:
+        ax.legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    else:
+        ax.legend(fontsize="small")
 
 
 def _band(d: Data, col: str, smooth: int) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
@@ -338,7 +349,7 @@ _BASELINE_STYLES = {
     "stand still": "--",
     "best constant": "-.",
     "nearest landmark": (0, (5, 1, 1, 1, 1, 1)),
-    "own landmark": (0, (1, 2)),
+    "own landmark": (0, (8, 2)),
 }
 
 
@@ -362,7 +373,7 @@ def _plot_band(d: Data, col: str, smooth: int, path: Path, ylabel: str) -> None:
     if not d.baselines.empty:
         _plot_baselines(ax[0, 0], d.baselines)
     ax[0, 0].set(xlabel="epoch", ylabel=ylabel)
-    ax[0, 0].legend(fontsize="small")
+    _legend(ax[0, 0])
     _save(fig, path)
 
 
@@ -405,7 +416,7 @@ def fig_aoi_snapshot(d: Data, path: Path) -> str:
     if not drawn:
         raise Skip(f"no policy arrived at agent {AGENT + 1} in any run")
     ax[0, 0].set(xlabel="step n", ylabel=r"policy AoI $\tau_{1j}(n)$")
-    ax[0, 0].legend(fontsize="small")
+    _legend(ax[0, 0])
     _save(fig, path)
     return (
         f"Policy AoI at agent {AGENT + 1} (index {AGENT}) over the last {SNAPSHOT_STEPS} "
@@ -428,7 +439,7 @@ def fig_aoi_ccdf(d: Data, path: Path) -> str:
     if not drawn:
         raise Skip("no policy ages in any run")
     ax[0, 0].set(xlabel="age x (steps)", ylabel="P(AoI > x)", yscale="log")
-    ax[0, 0].legend(fontsize="small")
+    _legend(ax[0, 0])
     _save(fig, path)
     return "CCDF of the policy AoI, time fraction pooled over receivers, origins and seeds."
 
@@ -449,7 +460,7 @@ def fig_availability(d: Data, path: Path) -> str:
         ax[0, 0].bar(x + k * width, mean[c], width, yerr=std[c], label=f"agent {k + 1}", capsize=2)
     ax[0, 0].set_xticks(x + width * (len(cols) - 1) / 2, d.labels, rotation=20, ha="right")
     ax[0, 0].set(ylabel="fraction of global tuples", ylim=(0, 1.05))
-    ax[0, 0].legend(fontsize="small")
+    _legend(ax[0, 0])
     _save(fig, path)
     return (
         "Data availability: fraction of steps whose global tuple reached each agent "
@@ -476,7 +487,7 @@ def fig_aoi_hops(d: Data, path: Path) -> str:
         a.set(xlabel="hops from the origin", ylabel=f"mean {kind} AoI (steps)")
         if a.lines:
             a.set_yscale("log")
-            a.legend(fontsize="small")
+            _legend(a)
         else:
             a.text(0.5, 0.5, f"no {kind} series", ha="center", va="center", transform=a.transAxes)
     _save(fig, path)

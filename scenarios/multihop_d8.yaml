@@ -7,7 +7,10 @@
 # sigma 0.2, dt 1: with the paper's epoch-restarted process 8 agents settle with two pairs
 # on one station each), 1000 epochs of 25 steps (25,000 steps).
 # Network: equal airtime, one policy version (6 fragments of 15,000 bits) then 42 tuples
-# (6 slots of 7).
+# (6 slots of 7), and 8 slots per step: with the paper's one slot per step no agent of 8
+# ever holds a complete global tuple on the line or the grid, even at e^-1 (every agent
+# needs 7 others' tuples a step, and each crosses up to 7 hops), so 3DPG never trains;
+# 8 slots give the line and grid at e^-1 about the data the 4-agent part has at one slot.
 #   cosim sweep scenarios/multihop_d8.yaml --out runs/multihop_d8 --workers 2
 name: multihop-study
 seed: 0
@@ -46,21 +49,26 @@ sweep:
       set:
         network.topology: {kind: line, n_agents: 8}
         network.channel: {kind: bernoulli, p: e^-1, bits_per_slot: 15000}
+        network.slots_per_step: 8
     - label: "d8,line,flooding,lambda=e^-2"
       set:
         network.topology: {kind: line, n_agents: 8}
         network.channel: {kind: bernoulli, p: e^-2, bits_per_slot: 15000}
+        network.slots_per_step: 8
     - label: "d8,line,single-hop,lambda=e^-1"
       set:
         network.topology: {kind: line, n_agents: 8}
         network.channel: {kind: bernoulli, p: e^-1, bits_per_slot: 15000}
+        network.slots_per_step: 8
         network.routing: {kind: none}
     # a 2 x 4 grid: up to 4 hops
     - label: "d8,grid,flooding,lambda=e^-1"
       set:
         network.topology: {kind: grid, n_agents: 8, rows: 2, cols: 4}
         network.channel: {kind: bernoulli, p: e^-1, bits_per_slot: 15000}
+        network.slots_per_step: 8
     - label: "d8,grid,flooding,lambda=e^-2"
       set:
         network.topology: {kind: grid, n_agents: 8, rows: 2, cols: 4}
         network.channel: {kind: bernoulli, p: e^-2, bits_per_slot: 15000}
+        network.slots_per_step: 8
