@@ -284,8 +284,9 @@ def bench_step(
         t0 = time.perf_counter()
         ls.run(progress=False)
         wall = time.perf_counter() - t0
-        if ls.train_time > 0.05 * wall:
-            raise RuntimeError(f"the non-training run trained ({ls.train_time:.2f} s)")
+        ready = getattr(ls.learners, "ready", None)  # actor-critic kinds: replay warm
+        if ready is not None and any(ready()):
+            raise RuntimeError("the non-training run reached learning_starts and trained")
         return wall / steps * 1e3
 
     never = max(20000, steps + 1)  # a replay that never fills up to learning_starts

@@ -19,6 +19,7 @@ band across its seeds.
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import partial
@@ -122,6 +123,19 @@ def _task_key(config: dict[str, Any]) -> str | None:
     return yaml.safe_dump({k: v for k, v in task.items() if k != "observation"}, sort_keys=True)
 
 
+def task_name(labels: list[str], group: int) -> str:
+    """A short name of one task group for legends: the leading comma-separated parts its
+    config labels share (``d4`` for ``d4,centralized`` and ``d4,line,...``), else
+    ``task <n>``."""
+    parts = [label.split(",") for label in labels]
+    common = []
+    for tokens in zip(*parts, strict=False):
+        if len(set(tokens)) != 1:
+            break
+        common.append(tokens[0])
+    return ",".join(common) or f"task {group + 1}"
+
+
 def gather_baselines(sw: Sweep, episodes: int) -> pd.DataFrame:
     """Baselines of every distinct task of the finished runs (see :mod:`cosim.evaluation`)."""
     from cosim.evaluation import measure_baselines
@@ -142,6 +156,7 @@ def gather_baselines(sw: Sweep, episodes: int) -> pd.DataFrame:
             rows.append(
                 {
                     "group": g,
+                    "task": task_name(labels, g),
                     "labels": ";".join(labels),
                     "baseline": name,
                     "reward": m["reward"],
@@ -320,11 +335,17 @@ def _save(fig: Any, path: Path) -> None:
 
 LEGEND_INSIDE = 8
 """Legends with more entries go beside the axes, where they hide no curve."""
+_WIDENED: weakref.WeakSet[Any] = weakref.WeakSet()
 
 
 def _legend(ax: Any) -> None:
     if len(ax.get_legend_handles_labels()[1]) > LEGEND_INSIDE:
         ax.legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.01, 1.0))
+        fig = ax.get_figure()
+        if fig is not None and fig not in _WIDENED:  # room for the legend, once a figure
+            w, h = fig.get_size_inches()
+            fig.set_size_inches(w + 3.5, h)
+            _WIDENED.add(fig)
     else:
         ax.legend(fontsize="small")
 
@@ -357,7 +378,7 @@ def _plot_baselines(ax: Any, b: pd.DataFrame) -> None:
     """Each baseline as a grey horizontal line (one set per task group)."""
     many = b["group"].nunique() > 1
     for r in b.to_dict("records"):
-        name = r["baseline"] + (f" ({r['labels'].replace(';', ', ')})" if many else "")
+        name = r["baseline"] + (f" ({r['task']})" if many else "")
         style = _BASELINE_STYLES.get(r["baseline"], "--")
         ax.axhline(r["reward"], color="0.35", lw=1.0, ls=style, label=name)
 
@@ -398,25 +419,41 @@ def fig_eval(d: Data, path: Path) -> str:
 
 
 def fig_aoi_snapshot(d: Data, path: Path) -> str:
-    fig, ax = _figure()
-    drawn = False
     first = {}
     for e, run in d.sweep.runs():
-        first.setdefault(e.label, (e, run))
+        first.setdefault(e.label, run)
+    series = {}  # label -> the policy AoI at AGENT of each origin, first seed
     for label in d.labels:
-        e, run = first[label]
+        run = first[label]
         aoi = run.aoi()
         aoi = aoi[(aoi["kind"].astype(str) == "policy") & (aoi["receiver"] == AGENT)]
         ages = expand(aoi, run.steps)
-        lo = max(0, run.steps - SNAPSHOT_STEPS)
-        for (_, origin, _), col in ages.items():
-            name = label if ages.shape[1] == 1 else f"{label}, j={origin + 1}"
-            ax[0, 0].plot(np.arange(lo, run.steps), col.to_numpy()[lo:], lw=0.9, label=name)
-            drawn = True
-    if not drawn:
+        if ages.shape[1]:
+            series[label] = (run.steps, ages)
+    if not series:
         raise Skip(f"no policy arrived at agent {AGENT + 1} in any run")
-    ax[0, 0].set(xlabel="step n", ylabel=r"policy AoI $\tau_{1j}(n)$")
-    _legend(ax[0, 0])
+    # one panel per config once the origins of all would crowd one legend
+    crowded = sum(a.shape[1] for _, a in series.values()) > LEGEND_INSIDE and len(series) > 1
+    cols = min(4, len(series)) if crowded else 1
+    rows = -(-len(series) // cols) if crowded else 1
+    fig, ax = _figure(rows, cols, size=(7.0, 4.0) if not crowded else (4.0 * cols, 3.0 * rows))
+    for k, (label, (steps, ages)) in enumerate(series.items()):
+        a = ax[k // cols, k % cols] if crowded else ax[0, 0]
+        lo = max(0, steps - SNAPSHOT_STEPS)
+        for (_, origin, _), col in ages.items():
+            name = f"j={origin + 1}" if crowded else label
+            if not crowded and ages.shape[1] > 1:
+                name = f"{label}, j={origin + 1}"
+            a.plot(np.arange(lo, steps), col.to_numpy()[lo:], lw=0.9, label=name)
+        if crowded:
+            a.set_title(label, fontsize="small")
+    for k in range(rows * cols):
+        a = ax[k // cols, k % cols]
+        if k >= len(series):
+            a.set_visible(False)
+            continue
+        a.set(xlabel="step n", ylabel=r"policy AoI $\tau_{1j}(n)$")
+        _legend(a)
     _save(fig, path)
     return (
         f"Policy AoI at agent {AGENT + 1} (index {AGENT}) over the last {SNAPSHOT_STEPS} "

@@ -250,6 +250,32 @@ def test_baseline_lines_are_drawn_one_per_baseline() -> None:
     assert sorted(line.get_label() for line in ax.get_lines()) == ["random", "stand still"]
 
 
+def test_baselines_of_several_tasks_are_named_by_their_labels_shared_prefix() -> None:
+    from matplotlib.figure import Figure
+
+    from cosim.report import _legend, _plot_baselines, task_name
+
+    assert task_name(["d4,centralized", "d4,line,flooding,lambda=e^-1"], 0) == "d4"
+    assert task_name(["centralized", "lambda=e^-1"], 1) == "task 2"
+    b = pd.DataFrame(
+        {
+            "group": [0, 1],
+            "task": ["d4", "d8"],
+            "labels": ["d4,a;d4,b", "d8,a"],
+            "baseline": ["random", "random"],
+            "reward": [0.6, 0.66],
+        }
+    )
+    ax = Figure().subplots()
+    for k in range(8):
+        ax.plot([0, 1], [k, k], label=f"config {k}")
+    _plot_baselines(ax, b)
+    labels = [line.get_label() for line in ax.get_lines()]
+    assert labels[-2:] == ["random (d4)", "random (d8)"]
+    _legend(ax)  # 10 entries: beside the axes, not over the curves
+    assert ax.get_legend().get_bbox_to_anchor().x0 > ax.bbox.x1 - 1
+
+
 def test_diagnose_agrees_with_the_post_hoc_evaluation(tmp_path: Path) -> None:
     from cosim.diagnose import diagnose_sweep
     from cosim.results import load_run
