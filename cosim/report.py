@@ -322,11 +322,21 @@ def variance_markdown(v: pd.DataFrame) -> list[str]:
 
 
 # ---------------------------------------------------------------------------- figures
-def _figure(rows: int = 1, cols: int = 1, size: tuple[float, float] = (7.0, 4.0)) -> Any:
+def _figure(
+    rows: int = 1, cols: int = 1, size: tuple[float, float] = (7.0, 4.0), curves: int = 0
+) -> Any:
+    """A figure of ``rows`` x ``cols`` axes; with more than 10 ``curves`` a panel cycles
+    through 20 colours, not 10 (no two configs share a colour)."""
+    from cycler import cycler
+    from matplotlib import colormaps
     from matplotlib.figure import Figure  # lazily: the Agg canvas, no pyplot global state
 
     fig = Figure(figsize=size, layout="constrained")
-    return fig, fig.subplots(rows, cols, squeeze=False)
+    ax = fig.subplots(rows, cols, squeeze=False)
+    if curves > 10:
+        for a in ax.flat:
+            a.set_prop_cycle(cycler(color=colormaps["tab20"].colors))
+    return fig, ax
 
 
 def _save(fig: Any, path: Path) -> None:
@@ -344,7 +354,8 @@ def _legend(ax: Any) -> None:
         fig = ax.get_figure()
         if fig is not None and fig not in _WIDENED:  # room for the legend, once a figure
             w, h = fig.get_size_inches()
-            fig.set_size_inches(w + 3.5, h)
+            rows = len(ax.get_legend_handles_labels()[1])
+            fig.set_size_inches(w + 3.5, max(h, 0.2 * rows + 0.8))
             _WIDENED.add(fig)
     else:
         ax.legend(fontsize="small")
@@ -387,7 +398,7 @@ def _plot_band(d: Data, col: str, smooth: int, path: Path, ylabel: str) -> None:
     curves = _band(d, col, smooth)
     if not curves:
         raise Skip(f"no run has {col} values")
-    fig, ax = _figure()
+    fig, ax = _figure(curves=len(curves))
     for label, (x, m, s) in curves.items():
         (line,) = ax[0, 0].plot(x, m, label=label, lw=1.2)
         ax[0, 0].fill_between(x, m - s, m + s, color=line.get_color(), alpha=0.2, lw=0)
@@ -462,7 +473,7 @@ def fig_aoi_snapshot(d: Data, path: Path) -> str:
 
 
 def fig_aoi_ccdf(d: Data, path: Path) -> str:
-    fig, ax = _figure()
+    fig, ax = _figure(curves=len(d.labels))
     drawn = False
     for label in d.labels:
         counts = d.ages.get(label)
@@ -509,7 +520,7 @@ def fig_aoi_hops(d: Data, path: Path) -> str:
     h = d.hops
     if h.empty or int(h["hops"].max()) <= 1:
         raise Skip("every receiver is one hop from every origin")
-    fig, ax = _figure(1, 2, size=(10.0, 4.0))
+    fig, ax = _figure(1, 2, size=(10.0, 4.0), curves=int(h["label"].nunique()))
     for k, kind in enumerate(("policy", "data")):
         a = ax[0, k]
         for label in d.labels:
