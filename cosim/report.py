@@ -687,7 +687,8 @@ _BASELINE_NOTE = (
     "observation layout does not change them), every baseline on the same episodes, "
     "mean ± std over episodes. random: uniform actions; stand still: the constant action "
     "(0.001, 0); best constant: the best of a grid of constant actions; nearest landmark: "
-    "every agent heads for its closest landmark (spread tasks). See cosim/evaluation.py."
+    "every agent heads for its closest landmark; own landmark: agent i heads for landmark i, "
+    "an assignment agreed in advance (spread tasks). See cosim/evaluation.py."
 )
 
 
