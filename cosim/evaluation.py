@@ -130,10 +130,11 @@ def baseline_configs(task_cfg: Any) -> dict[str, tuple[Any, Any]]:
         "stand still": (task_cfg, ScriptedConfig(policy="constant", action=still)),
     }
     greedy = _landmark_policy(task_cfg, "nearest_landmark")
+    own = _landmark_policy(task_cfg, "own_landmark")
     if greedy is not None:
         out["nearest landmark"] = greedy
-        if task_cfg.n_agents > 1:
-            out["own landmark"] = _landmark_policy(task_cfg, "own_landmark")  # type: ignore[assignment]
+    if own is not None and task_cfg.n_agents > 1:  # an assignment needs several agents
+        out["own landmark"] = own
     return out
 
 

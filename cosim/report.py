@@ -452,9 +452,8 @@ def fig_aoi_snapshot(d: Data, path: Path) -> str:
         a = ax[k // cols, k % cols] if crowded else ax[0, 0]
         lo = max(0, steps - SNAPSHOT_STEPS)
         for (_, origin, _), col in ages.items():
-            name = f"j={origin + 1}" if crowded else label
-            if not crowded and ages.shape[1] > 1:
-                name = f"{label}, j={origin + 1}"
+            origin_named = crowded or ages.shape[1] > 1
+            name = ", ".join(([] if crowded else [label]) + ([f"j={origin + 1}"] * origin_named))
             a.plot(np.arange(lo, steps), col.to_numpy()[lo:], lw=0.9, label=name)
         if crowded:
             a.set_title(label, fontsize="small")
