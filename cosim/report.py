@@ -652,11 +652,14 @@ def write_report(
         write_text(out / "variance.csv", var.to_csv(index=False))
         lines += ["## Training variance", "", *variance_markdown(var), ""]
         lines += [_variance_note(d), ""]
-        levels = _speed_levels(d)
-        if levels:
-            speed = speed_table(d.epochs, SPEED_WINDOW, levels, learning)
-            write_text(out / "learning_speed.csv", speed.to_csv(index=False))
-            lines += ["## Learning speed", "", *_speed_markdown(speed), "", _SPEED_NOTE, ""]
+        speed = _speed_tables(d, learning)
+        if speed:
+            write_text(out / "learning_speed.csv", pd.concat(speed.values()).to_csv(index=False))
+            lines += ["## Learning speed", ""]
+            for task, t in speed.items():
+                heading = [f"### {task}", ""] if len(speed) > 1 else []
+                lines += [*heading, *_speed_markdown(t.drop(columns="task", errors="ignore")), ""]
+            lines += [_SPEED_NOTE, ""]
     if not d.hops.empty:
         write_text(out / "aoi_hops.csv", d.hops.to_csv(index=False))
         lines += ["## AoI by hop distance", "", *hops_markdown(d.hops), "", _HOPS_NOTE, ""]
@@ -702,14 +705,33 @@ _SPEED_NOTE = (
 )
 
 
-def _speed_levels(d: Data) -> dict[str, float]:
-    """The baselines' rewards (one task group: the levels the learners are read against),
-    and 90 % of the lowest config's final train reward (a level every config reaches)."""
-    b = d.baselines
-    if b.empty or b["group"].nunique() != 1:
-        return {}
-    levels = {str(r.baseline): float(r.reward) for r in b.itertuples()}
+def _speed_tables(d: Data, learning: list[str]) -> dict[str, pd.DataFrame]:
+    """One learning-speed table per task group, read against that group's own levels (a
+    baseline of one task says nothing about another's learners); with several groups each
+    table leads with a ``task`` column, so the CSV keeps them apart."""
+    tables: dict[str, pd.DataFrame] = {}
+    if d.baselines.empty:
+        return tables
+    several = d.baselines["group"].nunique() > 1
+    for _, b in d.baselines.groupby("group", sort=True):
+        labels = [lb for lb in str(b["labels"].iloc[0]).split(";") if lb in learning]
+        levels = _speed_levels(d, b, labels)
+        if not labels or not levels:
+            continue
+        t = speed_table(d.epochs, SPEED_WINDOW, levels, labels)
+        task = str(b["task"].iloc[0])
+        if several:
+            t.insert(0, "task", task)
+        tables[task] = t
+    return tables
+
+
+def _speed_levels(d: Data, baselines: pd.DataFrame, labels: list[str]) -> dict[str, float]:
+    """One task group's levels: its baselines' rewards, and 90 % of the lowest final train
+    reward among its configs (a level every one of them reaches)."""
+    levels = {str(r.baseline): float(r.reward) for r in baselines.itertuples()}
     final = _final_train(d.epochs, d.window).groupby(d.runs.set_index("run")["label"]).mean()
+    final = final[final.index.isin(labels)]
     if len(final):
         levels["0.9 x lowest final"] = 0.9 * float(final.min())
     return levels

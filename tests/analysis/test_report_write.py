@@ -305,3 +305,41 @@ def test_diagnose_agrees_with_the_post_hoc_evaluation(tmp_path: Path) -> None:
     assert r.returncode == 0 and "angle_factor" in r.stdout, r.stderr
     r = _cli("diagnose", str(tmp_path / "run"), "--episodes", "0")
     assert r.returncode == 2 and r.stderr.strip() == "error: --episodes: must be >= 1"
+
+
+def test_learning_speed_is_read_per_task_group(tmp_path: Path) -> None:
+    """Two tasks in one report: each task's learners get their own baselines' levels."""
+
+    def learn(n: int) -> dict:
+        return {
+            **LEARN,
+            "steps": 250,
+            "network.topology": {"kind": "full", "n_agents": n},
+            "task": {"kind": "spread", "n_agents": n, "n_landmarks": n},
+        }
+
+    data = {
+        "name": "two-tasks",
+        "steps": 250,
+        "network": {"topology": {"kind": "full", "n_agents": 2}, "channel": {"kind": "ideal"}},
+        "sweep": {
+            "seeds": [0],
+            "configs": [
+                {"label": "d2,random", "set": learn(2)},
+                {"label": "d3,random", "set": learn(3)},
+            ],
+        },
+    }
+    rep = write_report(_sweep(tmp_path, data), tmp_path / "r", baseline_episodes=20)
+    b = pd.read_csv(rep / "baselines.csv")
+    # one config per task: its name is the whole label
+    assert sorted(b["task"].unique()) == ["d2,random", "d3,random"]
+    speed = pd.read_csv(rep / "learning_speed.csv")
+    assert list(speed["task"]) == list(speed["label"]) == ["d2,random", "d3,random"]
+    for task, row in speed.set_index("task").iterrows():
+        random = b[(b["task"] == task) & (b["baseline"] == "random")]["reward"].item()
+        own = [c for c in speed.columns if c.startswith("random (") and pd.notna(row[c])]
+        # each task's row is filled in its own baseline's column, not the other task's
+        assert own == [f"random ({random:.3f})"], (task, own)
+    md = (rep / "report.md").read_text()
+    assert "## Learning speed" in md and "### d2,random" in md and "### d3,random" in md
