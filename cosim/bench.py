@@ -236,9 +236,12 @@ def _grid_shape(n: int) -> tuple[int, int]:
     return rows, n // rows
 
 
-def step_scenario(n_agents: int, learner: dict[str, Any], steps: int) -> dict[str, Any]:
+def step_scenario(
+    n_agents: int, learner: dict[str, Any], steps: int, slots_per_step: int = 1
+) -> dict[str, Any]:
     """A learning run of ``n_agents`` on a grid with flooding at lambda = e^-1: the spread
-    task with as many landmarks, observing the landmarks and the others."""
+    task with as many landmarks, observing the landmarks and the others; ``slots_per_step``
+    channel slots per environment step (the multi-hop study gives D = 8 eight)."""
     rows, cols = _grid_shape(n_agents)
     return {
         "name": f"step-grid{rows}x{cols}",
@@ -248,6 +251,7 @@ def step_scenario(n_agents: int, learner: dict[str, Any], steps: int) -> dict[st
             "topology": {"kind": "grid", "n_agents": n_agents, "rows": rows, "cols": cols},
             "channel": {"kind": "bernoulli", "p": math.exp(-1), "bits_per_slot": 15000},
             "routing": {"kind": "flooding"},
+            "slots_per_step": slots_per_step,
         },
         "task": {
             "kind": "spread",
@@ -267,6 +271,7 @@ def bench_step(
     train_steps: int = 60,
     threads: int | None = 1,
     activation: str = "gelu",
+    slots_per_step: int = 1,
 ) -> dict[str, Any]:
     """What a learning step costs besides training, against the training itself.
 
@@ -280,7 +285,8 @@ def bench_step(
     from learners.bench import bf16_hardware, cpu_model, train_bench
 
     def ms_per_step(learner: dict[str, Any]) -> float:
-        ls = Lockstep(scenario_from_dict(step_scenario(n_agents, learner, steps)))
+        sc = scenario_from_dict(step_scenario(n_agents, learner, steps, slots_per_step))
+        ls = Lockstep(sc)
         t0 = time.perf_counter()
         ls.run(progress=False)
         wall = time.perf_counter() - t0
@@ -308,6 +314,7 @@ def bench_step(
     return {
         "case": f"grid {rows}x{cols}, flooding, bernoulli e^-1, spread obs={obs_dim}",
         "agents": n_agents,
+        "slots_per_step": slots_per_step,
         "steps": steps,
         "nontrain_ms_per_step": nontrain,
         "random_ms_per_step": rand,

@@ -7,6 +7,7 @@ one line ``error: <field>: <problem>`` and exit with code 2, without a traceback
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import sys
 from importlib import resources
@@ -142,10 +143,12 @@ def cmd_bench(args: argparse.Namespace) -> int:
     if args.what == "step":
         from cosim.bench import bench_step
 
-        for n in agents:
-            for t in threads:
-                line = bench_step(n, steps=args.steps, threads=t or 1, activation=args.activation)
-                print(json.dumps(line), flush=True)
+        slots = _counts(args.slots_per_step, "--slots-per-step")
+        for n, t, k in itertools.product(agents, threads, slots):
+            line = bench_step(
+                n, steps=args.steps, threads=t or 1, activation=args.activation, slots_per_step=k
+            )
+            print(json.dumps(line), flush=True)
         return 0
     from cosim.bench import bench_train
 
@@ -330,6 +333,11 @@ def parser() -> argparse.ArgumentParser:
         choices=("gelu", "relu", "tanh"),
         default="gelu",
         help="the critic's hidden activation in the training step (paper: gelu)",
+    )
+    sp.add_argument(
+        "--slots-per-step",
+        default="1",
+        help="step: channel slots per environment step, e.g. 1 or 1,8 (multi-hop D = 8: 8)",
     )
     sp.set_defaults(func=cmd_bench)
 

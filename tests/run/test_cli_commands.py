@@ -172,5 +172,7 @@ def test_run_user_error_leaves_no_output(
     assert not (tmp_path / "runs").exists()
 
 
-def test_bench_train_refuses_zero_agents(tmp_path: Path) -> None:
+def test_bench_refuses_bad_counts(tmp_path: Path) -> None:
     assert_user_error(cosim("bench", "train", "--agents", "0", cwd=tmp_path), "--agents: must be")
+    proc = cosim("bench", "step", "--slots-per-step", "1,x", cwd=tmp_path)
+    assert_user_error(proc, "--slots-per-step: must be positive integers")

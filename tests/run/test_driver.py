@@ -97,7 +97,11 @@ def test_bench_step_splits_a_learning_step_into_training_and_the_rest() -> None:
     assert [_grid_shape(n) for n in (2, 8, 16, 7)] == [(1, 2), (2, 4), (4, 4), (1, 7)]
     sc = scenario_from_dict(step_scenario(8, {"kind": "random"}, 50))
     assert sc.network.topology.kind == "grid" and sc.task.n_landmarks == 8
-    line = bench_step(2, steps=30, train_steps=10)
+    assert sc.network.slots_per_step == 1
+    many = scenario_from_dict(step_scenario(8, {"kind": "random"}, 50, slots_per_step=8))
+    assert many.network.slots_per_step == 8
+    line = bench_step(2, steps=30, train_steps=10, slots_per_step=2)
+    assert line["slots_per_step"] == 2
     assert line["nontrain_ms_per_step"] > 0 and line["train_ms_per_step"] > 0
     share = line["nontrain_ms_per_step"] / (
         line["nontrain_ms_per_step"] + line["train_ms_per_step"]
