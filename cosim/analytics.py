@@ -262,3 +262,111 @@ def aoi_by_hops(
     return out.sort_values(["label", "kind", "hops"], kind="stable")[HOP_COLUMNS].reset_index(
         drop=True
     )
+
+
+def swept_axis(runs: pd.DataFrame, sets: pd.DataFrame, least: int = 3) -> str | None:
+    """The swept key to read results against: among the keys some runs' configs set
+    (``sets``: one boolean column per key, one row per run, aligned with ``runs``), the one
+    whose setting runs hold the most distinct numbers in ``runs`` (at least ``least``; the
+    first such column on a tie), else None. A key only some configs set, or set to its
+    default elsewhere, is read on the runs that set it."""
+    best, count = None, least - 1
+    for key in sets.columns:
+        if key not in runs:
+            continue
+        values = [v for v in runs.loc[sets[key].to_numpy(bool), key] if _is_number(v)]
+        n = len(set(values))
+        if n > count:
+            best, count = key, n
+    return best
+
+
+def _is_number(v: object) -> bool:
+    return (
+        isinstance(v, int | float | np.integer | np.floating)
+        and not isinstance(v, bool | np.bool_)
+        and not np.isnan(float(v))
+    )
+
+
+def against_axis(
+    runs: pd.DataFrame,
+    axis: str,
+    keys: Iterable[str],
+    metrics: Iterable[str],
+    on: pd.Series | None = None,
+) -> pd.DataFrame:
+    """Per-run ``metrics`` (columns of ``runs``, one row per run) read against the swept
+    ``axis``: one row per (series, axis value, metric) with the mean, std and count over
+    seeds. A series is one combination of the other swept ``keys`` among the runs that set
+    ``axis``; runs that do not set it (``on`` False; default: those without a number
+    there), configs outside the grid, are references, one series per label with
+    ``value`` NaN, matched to the series whose keys they share (``of``: that series, else
+    empty)."""
+    others = [k for k in keys if k != axis and k in runs]
+    numeric = np.array([_is_number(v) for v in runs[axis]], dtype=bool)
+    mask = numeric if on is None else numeric & np.asarray(on, dtype=bool)
+    on = runs[mask]
+    varying = [k for k in others if on[k].astype(str).nunique() > 1]
+
+    def combo(row: pd.Series) -> tuple[str, ...]:
+        return tuple(str(row[k]) for k in varying)
+
+    combos = on.apply(combo, axis=1) if len(on) else pd.Series(dtype=object)
+    axis_part = axis.rsplit(".", 1)[-1] + "="
+    names = {}
+    for c in dict.fromkeys(combos):
+        g = on[combos == c]
+        labels = [
+            ",".join(t for t in str(lb).split(",") if not t.startswith(axis_part))
+            for lb in dict.fromkeys(g["label"])
+        ]
+        first = g.iloc[0]
+        fallback = ",".join(f"{k.rsplit('.', 1)[-1]}={_short(first[k])}" for k in varying)
+        names[c] = shared_prefix(labels) or fallback or "all"
+    rows = []
+    for metric in metrics:
+        if metric not in runs or runs[metric].isna().all():
+            continue
+        for c, g in on.groupby(combos, sort=False):
+            for value, h in g.groupby(axis, sort=True):
+                labels = list(h["label"])
+                rows.append(_stats(h[metric], names[c], float(value), metric, "", labels))
+        for label, h in runs.drop(on.index).groupby("label", sort=False):
+            of = names.get(combo(h.iloc[0]), "")
+            rows.append(_stats(h[metric], str(label), float("nan"), metric, of, [label]))
+    return pd.DataFrame(
+        rows, columns=["series", "value", "metric", "mean", "std", "n", "of", "labels"]
+    )
+
+
+def shared_prefix(labels: Iterable[str]) -> str:
+    """The leading comma-separated parts a set of config labels share (``d4`` for
+    ``d4,centralized`` and ``d4,line``), or an empty string."""
+    parts = [label.split(",") for label in labels]
+    common = []
+    for tokens in zip(*parts, strict=False):
+        if len(set(tokens)) != 1:
+            break
+        common.append(tokens[0])
+    return ",".join(common)
+
+
+def _short(v: object) -> str:
+    return f"{v:.4g}" if _is_number(v) else str(v)
+
+
+def _stats(
+    x: pd.Series, series: str, value: float, metric: str, of: str, labels: list[str]
+) -> dict[str, object]:
+    x = x.dropna()
+    return {
+        "series": series,
+        "value": value,
+        "metric": metric,
+        "mean": float(x.mean()) if len(x) else float("nan"),
+        "std": float(x.std(ddof=1)) if len(x) > 1 else float("nan"),
+        "n": len(x),
+        "of": of,
+        "labels": ";".join(dict.fromkeys(labels)),
+    }

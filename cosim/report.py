@@ -30,7 +30,15 @@ import numpy as np
 import pandas as pd
 import yaml
 
-from cosim.analytics import aoi_by_hops, expand, flooding_reference, pair_hops
+from cosim.analytics import (
+    against_axis,
+    aoi_by_hops,
+    expand,
+    flooding_reference,
+    pair_hops,
+    shared_prefix,
+    swept_axis,
+)
 from cosim.configload import ConfigError
 from cosim.outputs import write_text
 from cosim.results import (
@@ -127,13 +135,7 @@ def task_name(labels: list[str], group: int) -> str:
     """A short name of one task group for legends: the leading comma-separated parts its
     config labels share (``d4`` for ``d4,centralized`` and ``d4,line,...``), else
     ``task <n>``."""
-    parts = [label.split(",") for label in labels]
-    common = []
-    for tokens in zip(*parts, strict=False):
-        if len(set(tokens)) != 1:
-            break
-        common.append(tokens[0])
-    return ",".join(common) or f"task {group + 1}"
+    return shared_prefix(labels) or f"task {group + 1}"
 
 
 def gather_baselines(sw: Sweep, episodes: int) -> pd.DataFrame:
@@ -572,6 +574,136 @@ def fig_speed(d: Data, path: Path) -> str:
     return "Wall time and steps per second per run, mean over seeds."
 
 
+AXIS_METRICS = {
+    "reward": "reward",
+    "policy_aoi": "mean policy AoI (steps)",
+    "availability": "data availability",
+}
+"""What the swept-value figure and tables read per run (``_axis_runs``)."""
+
+
+def _axis_runs(d: Data) -> tuple[pd.DataFrame, str]:
+    """One row per run: its swept values, reward (post-hoc when evaluated, else the final
+    train reward), mean policy AoI over receivers and availability; and the reward's name."""
+    runs = d.runs.copy()
+    if not d.posthoc.empty:
+        runs["reward"], what = runs["run"].map(d.posthoc), "post-hoc eval reward"
+    elif not d.epochs.empty:
+        runs["reward"] = runs["run"].map(_final_train(d.epochs, d.window))
+        what = "final train reward"
+    else:
+        runs["reward"], what = np.nan, ""
+    policy = {}
+    for e, run in d.sweep.runs():
+        means = [a["mean"] for a in run.summary.get("aoi", []) if a.get("kind") == "policy"]
+        policy[e.id] = float(np.mean(means)) if means else np.nan
+    runs["policy_aoi"] = runs["run"].map(policy)
+    return runs, what
+
+
+def _set_keys(d: Data) -> pd.DataFrame:
+    """One row per run (aligned with ``d.runs``), one boolean column per dotted key its
+    config's overrides set (nested mappings flattened)."""
+
+    def flat(over: dict[str, Any], prefix: str = "") -> list[str]:
+        out = []
+        for k, v in over.items():
+            key = f"{prefix}{k}"
+            out += flat(v, f"{key}.") if isinstance(v, dict) else [key]
+        return out
+
+    entries = {e.id: set(flat(e.overrides)) for e, _ in d.sweep.runs()}
+    keys = sorted(set().union(*entries.values())) if entries else []
+    ids = list(d.runs["run"])
+    return pd.DataFrame(
+        {k: [k in entries.get(i, set()) for i in ids] for k in keys}, index=d.runs.index
+    )
+
+
+def axis_table(d: Data) -> tuple[str, pd.DataFrame, str]:
+    """The swept numeric key with the most values among the runs that set it
+    (``cosim.analytics.swept_axis``) and the runs' rewards, policy AoI and availability
+    read against it (``against_axis``; runs that do not set it are references)."""
+    runs, what = _axis_runs(d)
+    sets = _set_keys(d)
+    axis = swept_axis(runs, sets)
+    if axis is None:
+        raise Skip("no swept numeric key with 3 or more values")
+    return axis, against_axis(runs, axis, d.sweep.keys, list(AXIS_METRICS), sets[axis]), what
+
+
+def fig_against_axis(d: Data, path: Path) -> str:
+    axis, t, what = axis_table(d)
+    metrics = [m for m in AXIS_METRICS if m in set(t["metric"])]
+    fig, ax = _figure(1, len(metrics), size=(4.6 * len(metrics) + 1.0, 4.0))
+    for k, metric in enumerate(metrics):
+        a, m = ax[0, k], t[t["metric"] == metric]
+        colours = {}
+        for series, g in m[m["value"].notna()].groupby("series", sort=False):
+            line = a.errorbar(
+                g["value"],
+                g["mean"],
+                yerr=g["std"].fillna(0.0),
+                marker="o",
+                capsize=2,
+                label=series,
+            )
+            colours[series] = line[0].get_color()
+        for r in m[m["value"].isna()].itertuples():
+            a.axhline(r.mean, ls="--", lw=1.2, color=colours.get(r.of), label=r.series)
+        a.set(xlabel=axis, ylabel=what if metric == "reward" else AXIS_METRICS[metric])
+        positive = m["mean"][m["mean"] > 0]
+        if metric == "policy_aoi" and len(positive) and positive.max() > 20 * positive.min():
+            a.set_yscale("log")  # ages that span decades
+        _legend(a)
+    _save(fig, path)
+    return (
+        f"Each config's {what or 'network figures'} against {axis}: one line per combination "
+        "of the other swept keys, mean ± std over seeds; dashed lines: configs outside the "
+        "grid, in the colour of the line whose other keys they share. Data: against_axis.csv."
+    )
+
+
+def axis_markdown(axis: str, t: pd.DataFrame, what: str) -> list[str]:
+    """One table per metric: a row per series, a column per swept value, the best value of
+    the reward; then the configs outside the grid."""
+    short = axis.rsplit(".", 1)[-1]
+    out: list[str] = []
+    for metric, name in AXIS_METRICS.items():
+        m = t[(t["metric"] == metric) & t["value"].notna()]
+        if m.empty:
+            continue
+        values = sorted(m["value"].unique())
+        fmt = ".3f" if metric != "policy_aoi" else ".1f"
+        best = metric == "reward"
+        head = [f"{what if best else name}: series", *(f"{short} = {v:g}" for v in values)]
+        head += [f"best {short}"] if best else []
+        out += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        for series, g in m.groupby("series", sort=False):
+            g = g.set_index("value")
+            cells = [
+                _pm(g.loc[v, "mean"], g.loc[v, "std"], fmt) if v in g.index else "–" for v in values
+            ]
+            if best:
+                cells.append(f"{g['mean'].idxmax():g}" if g["mean"].notna().any() else "–")
+            out.append("| " + " | ".join([str(series), *cells]) + " |")
+        out.append("")
+    refs = t[t["value"].isna()]
+    if not refs.empty:
+        metrics = [m for m in AXIS_METRICS if m in set(refs["metric"])]
+        head = ["outside the grid", *(what if m == "reward" else AXIS_METRICS[m] for m in metrics)]
+        out += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        for series, g in refs.groupby("series", sort=False):
+            g = g.set_index("metric")
+            cells = [
+                _pm(g.loc[m, "mean"], g.loc[m, "std"], ".1f" if m == "policy_aoi" else ".3f")
+                for m in metrics
+            ]
+            out.append("| " + " | ".join([str(series), *cells]) + " |")
+        out.append("")
+    return out
+
+
 FIGURES: list[tuple[str, str, Callable[[Data, Path], str]]] = [
     ("reward", "Reward per epoch", fig_reward),
     ("eval_reward", "Eval reward", fig_eval),
@@ -579,6 +711,7 @@ FIGURES: list[tuple[str, str, Callable[[Data, Path], str]]] = [
     ("aoi_ccdf", "Policy AoI CCDF", fig_aoi_ccdf),
     ("availability", "Data availability", fig_availability),
     ("aoi_hops", "AoI by hop distance", fig_aoi_hops),
+    ("against_axis", "Against the swept value", fig_against_axis),
     ("speed", "Speed", fig_speed),
 ]
 
@@ -663,6 +796,13 @@ def write_report(
     if not d.hops.empty:
         write_text(out / "aoi_hops.csv", d.hops.to_csv(index=False))
         lines += ["## AoI by hop distance", "", *hops_markdown(d.hops), "", _HOPS_NOTE, ""]
+    try:
+        axis, against, what = axis_table(d)
+    except Skip:
+        pass
+    else:
+        write_text(out / "against_axis.csv", against.to_csv(index=False))
+        lines += [f"## Against {axis}", "", *axis_markdown(axis, against, what), _AXIS_NOTE, ""]
     lines += ["## Figures", ""]
     for name, title, draw in FIGURES:
         try:
@@ -675,6 +815,13 @@ def write_report(
     write_text(out / "report.md", "\n".join(lines))
     return out
 
+
+_AXIS_NOTE = (
+    "Mean ± std over seeds of each run's figure. A series is one combination of the other "
+    "swept keys, named by its labels' shared prefix; policy AoI: the run's time average, "
+    "mean over receivers; availability: fraction of steps whose global tuple is complete, "
+    "mean over agents. Data: against_axis.csv."
+)
 
 _HOPS_NOTE = (
     "Time-average AoI (steps) of the pairs at each hop distance (the ideal channel is a "

@@ -76,8 +76,10 @@ def test_every_figure_and_table_is_written(report: tuple[Path, Path]) -> None:
     md = (rep / "report.md").read_text()
     for name in FIGURES:
         assert f"]({name}.png)" in md
-    # on two agents every pair is one hop apart: only the hop figure has nothing to show
-    assert md.count("skipped") == 1
+    # on two agents every pair is one hop apart, and a grid of two values is no axis: only
+    # the hop and swept-value figures have nothing to show
+    assert md.count("skipped") == 2
+    assert "**Against the swept value**: skipped: no swept numeric key with 3" in md
     assert "**AoI by hop distance**: skipped: every receiver is one hop" in md
     hops = pd.read_csv(rep / "aoi_hops.csv")
     assert set(hops["hops"]) == {1} and {"policy", "data"} <= set(hops["kind"])
@@ -343,3 +345,38 @@ def test_learning_speed_is_read_per_task_group(tmp_path: Path) -> None:
         assert own == [f"random ({random:.3f})"], (task, own)
     md = (rep / "report.md").read_text()
     assert "## Learning speed" in md and "### d2,random" in md and "### d3,random" in md
+
+
+def test_network_figures_are_read_against_a_swept_value(tmp_path: Path) -> None:
+    data = {
+        "name": "axis",
+        "steps": 600,
+        "network": {
+            "topology": {"kind": "full", "n_agents": 2},
+            "channel": {"kind": "bernoulli", "p": 0.3},
+        },
+        "traffic": {},
+        "sweep": {
+            "seeds": [0, 1],
+            "grid": {"network.channel.p": [0.05, 0.2, 0.8]},
+            "configs": [
+                {"label": "net"},
+                {
+                    "label": "ideal",
+                    "with_grid": False,
+                    "set": {"network.channel": {"kind": "ideal"}},
+                },
+            ],
+        },
+    }
+    rep = write_report(_sweep(tmp_path, data), tmp_path / "r", baseline_episodes=0)
+    t = pd.read_csv(rep / "against_axis.csv")
+    assert set(t["metric"]) == {"policy_aoi", "availability"}  # network-only: no reward
+    aoi = t[(t["metric"] == "policy_aoi") & t["value"].notna()].sort_values("value")
+    assert list(aoi["value"]) == [0.05, 0.2, 0.8] and (aoi["n"] == 2).all()
+    assert aoi["mean"].is_monotonic_decreasing  # more access, fresher policies
+    ref = t[(t["metric"] == "policy_aoi") & t["value"].isna()]
+    assert list(ref["series"]) == ["ideal"] and ref["mean"].item() < aoi["mean"].min()
+    md = (rep / "report.md").read_text()
+    assert "## Against network.channel.p" in md and "| ideal |" in md
+    _png(rep / "against_axis.png")
