@@ -323,7 +323,12 @@ def against_axis(
         ]
         first = g.iloc[0]
         fallback = ",".join(f"{k.rsplit('.', 1)[-1]}={_short(first[k])}" for k in varying)
-        names[c] = shared_prefix(labels) or fallback or "all"
+        name = shared_prefix(labels) or fallback or "all"
+        if name in names.values():  # configs, not the grid, set the axis: prefixes repeat
+            name = f"{name} ({fallback})" if fallback and fallback != name else name
+        while name in names.values():
+            name += "'"
+        names[c] = name
     rows = []
     for metric in metrics:
         if metric not in runs or runs[metric].isna().all():

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import time
@@ -265,6 +266,25 @@ def step_scenario(
     }
 
 
+@functools.cache
+def _train_figures(
+    n_agents: int, obs_dim: int, steps: int, threads: int | None, activation: str
+) -> dict[str, Any]:
+    """The training step's figures at one size, measured once per process (the slots per
+    step do not change it)."""
+    from learners.bench import train_bench
+
+    return train_bench(
+        steps=steps,
+        warmup=10,
+        n_agents=n_agents,
+        obs_dim=obs_dim,
+        baseline=False,
+        threads=threads,
+        critic_activation=activation,
+    )
+
+
 def bench_step(
     n_agents: int,
     steps: int = 500,
@@ -282,7 +302,7 @@ def bench_step(
     (the paper's networks) with ``threads`` torch threads (1: what a run in a sweep has;
     None: as set). ``nontrain_share``: non-training ms over non-training plus training ms."""
     from cosim.lockstep import Lockstep
-    from learners.bench import bf16_hardware, cpu_model, train_bench
+    from learners.bench import bf16_hardware, cpu_model
 
     def ms_per_step(learner: dict[str, Any]) -> float:
         sc = scenario_from_dict(step_scenario(n_agents, learner, steps, slots_per_step))
@@ -300,19 +320,14 @@ def bench_step(
     nontrain = ms_per_step(idle)
     rand = ms_per_step({"kind": "random"})
     obs_dim = 2 * n_agents + 2 * (n_agents - 1)
-    train = train_bench(
-        steps=train_steps,
-        warmup=10,
-        n_agents=n_agents,
-        obs_dim=obs_dim,
-        baseline=False,
-        threads=threads,
-        critic_activation=activation,
-    )
+    train = _train_figures(n_agents, obs_dim, train_steps, threads, activation)
     train_ms = float(train["ms_per_step"])
     rows, cols = _grid_shape(n_agents)
     return {
-        "case": f"grid {rows}x{cols}, flooding, bernoulli e^-1, spread obs={obs_dim}",
+        "case": (
+            f"grid {rows}x{cols}, flooding, bernoulli e^-1, {slots_per_step} slot(s) per step, "
+            f"spread obs={obs_dim}"
+        ),
         "agents": n_agents,
         "slots_per_step": slots_per_step,
         "steps": steps,

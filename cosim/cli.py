@@ -140,6 +140,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
         return 0
     agents = _counts(args.agents, "--agents")
     threads = _counts(args.threads, "--threads") if args.threads else [None]
+    if args.what != "step" and args.slots_per_step != "1":
+        raise ConfigError("--slots-per-step", f"is for `bench step`, not `bench {args.what}`")
     if args.what == "step":
         from cosim.bench import bench_step
 

@@ -138,6 +138,15 @@ def task_name(labels: list[str], group: int) -> str:
     return shared_prefix(labels) or f"task {group + 1}"
 
 
+def _unique(names: list[str]) -> list[str]:
+    """``names`` with repeats told apart by their position (``d2``, ``d2 (task 2)``)."""
+    seen = {n for n in names if names.count(n) == 1}
+    out = []
+    for g, n in enumerate(names):
+        out.append(n if n in seen else f"{n} (task {g + 1})")
+    return out
+
+
 def gather_baselines(sw: Sweep, episodes: int) -> pd.DataFrame:
     """Baselines of every distinct task of the finished runs (see :mod:`cosim.evaluation`)."""
     from cosim.evaluation import measure_baselines
@@ -153,12 +162,13 @@ def gather_baselines(sw: Sweep, episodes: int) -> pd.DataFrame:
         if e.label not in groups[key][1]:
             groups[key][1].append(e.label)
     rows = []
+    names = _unique([task_name(labels, g) for g, (_, labels) in enumerate(groups.values())])
     for g, (task_cfg, labels) in enumerate(groups.values()):
         for name, m in measure_baselines(task_cfg, episodes).items():
             rows.append(
                 {
                     "group": g,
-                    "task": task_name(labels, g),
+                    "task": names[g],
                     "labels": ";".join(labels),
                     "baseline": name,
                     "reward": m["reward"],
@@ -584,7 +594,8 @@ AXIS_METRICS = {
 
 def _axis_runs(d: Data) -> tuple[pd.DataFrame, str]:
     """One row per run: its swept values, reward (post-hoc when evaluated, else the final
-    train reward), mean policy AoI over receivers and availability; and the reward's name."""
+    train reward; none for a diverged run), policy AoI (time average, mean over its
+    receiver-origin pairs) and availability; and the reward's name."""
     runs = d.runs.copy()
     if not d.posthoc.empty:
         runs["reward"], what = runs["run"].map(d.posthoc), "post-hoc eval reward"
@@ -593,6 +604,7 @@ def _axis_runs(d: Data) -> tuple[pd.DataFrame, str]:
         what = "final train reward"
     else:
         runs["reward"], what = np.nan, ""
+    runs.loc[runs["run"].isin(_diverged(d)), "reward"] = np.nan  # as in the summary table
     policy = {}
     for e, run in d.sweep.runs():
         means = [a["mean"] for a in run.summary.get("aoi", []) if a.get("kind") == "policy"]
@@ -613,7 +625,9 @@ def _set_keys(d: Data) -> pd.DataFrame:
         return out
 
     entries = {e.id: set(flat(e.overrides)) for e, _ in d.sweep.runs()}
-    keys = sorted(set().union(*entries.values())) if entries else []
+    found = set().union(*entries.values()) if entries else set()
+    # the sweep's own key order first (a tie between axes goes to the earlier key)
+    keys = [k for k in d.sweep.keys if k in found] + sorted(found - set(d.sweep.keys))
     ids = list(d.runs["run"])
     return pd.DataFrame(
         {k: [k in entries.get(i, set()) for i in ids] for k in keys}, index=d.runs.index
@@ -629,7 +643,11 @@ def axis_table(d: Data) -> tuple[str, pd.DataFrame, str]:
     axis = swept_axis(runs, sets)
     if axis is None:
         raise Skip("no swept numeric key with 3 or more values")
-    return axis, against_axis(runs, axis, d.sweep.keys, list(AXIS_METRICS), sets[axis]), what
+    t = against_axis(runs, axis, d.sweep.keys, list(AXIS_METRICS), sets[axis])
+    t = t[t.groupby(["series", "metric"])["n"].transform("sum") > 0]  # nothing to show
+    if t.empty:
+        raise Skip(f"no run has a figure to read against {axis}")
+    return axis, t.reset_index(drop=True), what
 
 
 def fig_against_axis(d: Data, path: Path) -> str:
@@ -649,7 +667,7 @@ def fig_against_axis(d: Data, path: Path) -> str:
                 label=series,
             )
             colours[series] = line[0].get_color()
-        for r in m[m["value"].isna()].itertuples():
+        for r in m[m["value"].isna() & m["mean"].notna()].itertuples():
             a.axhline(r.mean, ls="--", lw=1.2, color=colours.get(r.of), label=r.series)
         a.set(xlabel=axis, ylabel=what if metric == "reward" else AXIS_METRICS[metric])
         positive = m["mean"][m["mean"] > 0]
@@ -657,10 +675,11 @@ def fig_against_axis(d: Data, path: Path) -> str:
             a.set_yscale("log")  # ages that span decades
         _legend(a)
     _save(fig, path)
+    shown = ", ".join(what if m == "reward" else AXIS_METRICS[m] for m in metrics)
     return (
-        f"Each config's {what or 'network figures'} against {axis}: one line per combination "
-        "of the other swept keys, mean ± std over seeds; dashed lines: configs outside the "
-        "grid, in the colour of the line whose other keys they share. Data: against_axis.csv."
+        f"{shown[0].upper()}{shown[1:]} against {axis}: one line per combination of the other "
+        "swept keys, mean ± std over seeds; dashed lines: configs that do not set it, in the "
+        "colour of the line whose other keys they share. Data: against_axis.csv."
     )
 
 
@@ -819,8 +838,8 @@ def write_report(
 _AXIS_NOTE = (
     "Mean ± std over seeds of each run's figure. A series is one combination of the other "
     "swept keys, named by its labels' shared prefix; policy AoI: the run's time average, "
-    "mean over receivers; availability: fraction of steps whose global tuple is complete, "
-    "mean over agents. Data: against_axis.csv."
+    "mean over its receiver-origin pairs; availability: fraction of steps whose global "
+    "tuple is complete, mean over agents. Data: against_axis.csv."
 )
 
 _HOPS_NOTE = (

@@ -118,3 +118,17 @@ def test_one_config_per_series_is_named_without_the_axis_and_nan_is_skipped() ->
 def test_shared_prefix() -> None:
     assert shared_prefix(["d4,line,e^-1", "d4,grid"]) == "d4"
     assert shared_prefix(["a", "b"]) == "" and shared_prefix(["a,b"]) == "a,b"
+
+
+def test_series_that_share_a_prefix_keep_apart() -> None:
+    """Configs, not the grid, set the axis: every series' labels start alike."""
+    rows = []
+    for config, lr in (("lr,a", 0.1), ("lr,b", 0.2), ("lr,c", 0.3)):
+        for p in (0.1, 0.5):
+            rows.append(
+                {"label": f"{config},p={p}", "learner.lr": lr, "network.channel.p": p, "r": p}
+            )
+    runs = pd.DataFrame(rows)
+    t = against_axis(runs, "learner.lr", ["learner.lr", "network.channel.p"], ["r"])
+    assert t.groupby("series")["value"].nunique().eq(3).all()  # no zigzag of two series
+    assert len(set(t["series"])) == 2 and len(t) == 6

@@ -380,3 +380,37 @@ def test_network_figures_are_read_against_a_swept_value(tmp_path: Path) -> None:
     md = (rep / "report.md").read_text()
     assert "## Against network.channel.p" in md and "| ideal |" in md
     _png(rep / "against_axis.png")
+
+
+def test_a_learning_grid_is_read_against_its_key_per_task(tmp_path: Path) -> None:
+    """A grid over the landmarks: three tasks of one name prefix, rewards against the key."""
+    data = {
+        "name": "grid-tasks",
+        "steps": 250,
+        "network": {"topology": {"kind": "full", "n_agents": 2}, "channel": {"kind": "ideal"}},
+        "task": {"kind": "spread"},
+        "learner": {"kind": "random"},
+        "train": {"eval_every": 5, "eval_episodes": 1},
+        "sweep": {
+            "seeds": [0],
+            "grid": {"task.n_landmarks": [2, 3, 4]},
+            "configs": [
+                {"label": "x,a"},
+                {"label": "x,b", "set": {"learner.kind": "scripted", "learner.policy": "constant"}},
+            ],
+        },
+    }
+    rep = write_report(_sweep(tmp_path, data), tmp_path / "r", baseline_episodes=10)
+    b = pd.read_csv(rep / "baselines.csv")
+    tasks = list(dict.fromkeys(b["task"]))
+    assert len(tasks) == 3 and len(set(tasks)) == 3  # one prefix "x", three tasks kept apart
+    speed = pd.read_csv(rep / "learning_speed.csv")
+    assert sorted(speed["task"].unique()) == sorted(tasks) and len(speed) == 6
+    t = pd.read_csv(rep / "against_axis.csv")
+    reward = t[t["metric"] == "reward"]
+    assert set(reward["series"]) == {"x,a", "x,b"}
+    assert sorted(reward["value"].unique()) == [2, 3, 4] and reward["mean"].notna().all()
+    runs = pd.read_csv(rep / "runs.csv")
+    assert len(runs) == 6
+    md = (rep / "report.md").read_text()
+    assert "## Against task.n_landmarks" in md and "final train reward: series" in md

@@ -176,3 +176,5 @@ def test_bench_refuses_bad_counts(tmp_path: Path) -> None:
     assert_user_error(cosim("bench", "train", "--agents", "0", cwd=tmp_path), "--agents: must be")
     proc = cosim("bench", "step", "--slots-per-step", "1,x", cwd=tmp_path)
     assert_user_error(proc, "--slots-per-step: must be positive integers")
+    proc = cosim("bench", "train", "--slots-per-step", "8", cwd=tmp_path)
+    assert_user_error(proc, "--slots-per-step: is for `bench step`")
