@@ -348,27 +348,13 @@ def test_learning_speed_is_read_per_task_group(tmp_path: Path) -> None:
 
 
 def test_network_figures_are_read_against_a_swept_value(tmp_path: Path) -> None:
-    data = {
-        "name": "axis",
-        "steps": 600,
-        "network": {
-            "topology": {"kind": "full", "n_agents": 2},
-            "channel": {"kind": "bernoulli", "p": 0.3},
-        },
-        "traffic": {},
-        "sweep": {
-            "seeds": [0, 1],
-            "grid": {"network.channel.p": [0.05, 0.2, 0.8]},
-            "configs": [
-                {"label": "net"},
-                {
-                    "label": "ideal",
-                    "with_grid": False,
-                    "set": {"network.channel": {"kind": "ideal"}},
-                },
-            ],
-        },
+    ideal = {"label": "ideal", "with_grid": False, "set": {"network.channel": {"kind": "ideal"}}}
+    sweep = {
+        "seeds": [0, 1],
+        "grid": {"network.channel.p": [0.05, 0.2, 0.8]},
+        "configs": [{"label": "net"}, ideal],
     }
+    data = {**SCENARIO, "name": "axis", "steps": 600, "sweep": sweep}
     rep = write_report(_sweep(tmp_path, data), tmp_path / "r", baseline_episodes=0)
     t = pd.read_csv(rep / "against_axis.csv")
     assert set(t["metric"]) == {"policy_aoi", "availability"}  # network-only: no reward
