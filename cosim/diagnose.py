@@ -18,7 +18,15 @@ and this module measures:
   ``q_slow`` and ``mc_slow`` the same for a first action shrunk to length ``SLOW`` in
   the policy's own directions (then the policy), which keeps the headings aligned while
   hardly moving; and ``q_radial``: the critic's derivative along a_i / |a_i| (negative:
-  it wants smaller moves).
+  it wants smaller moves);
+- where the policy stops: ``end_distance``, the mean over landmarks of the closest agent's
+  distance at an episode's end, and ``reach_q_gain`` / ``reach_mc_gain``: at step
+  ``horizon - REACH_BEFORE_END`` every agent is sent onto its nearest landmark (the
+  greedy rule's action, clipped to the action box; then the policy again), and these are
+  what the critics (mean over agents) and the true discounted return from that step say
+  the move is worth over the policy's own action. A policy that settles short of the
+  landmarks while ``reach_q_gain`` <= 0 < ``reach_mc_gain`` is held there by its critic,
+  which has only seen the small exploring moves made where the policy rests.
 """
 
 from __future__ import annotations
@@ -37,6 +45,31 @@ __all__ = ["diagnose_run", "diagnose_sweep"]
 SATURATED = 0.99
 SLOW = 0.01
 """Length of the shrunk first action of ``q_slow`` / ``mc_slow``."""
+REACH_BEFORE_END = 10
+"""Steps before an episode's end at which ``reach_*`` sends the agents onto the landmarks."""
+
+
+def _reach_actions(
+    task: Any, actions: list[np.ndarray], max_displacement: float
+) -> list[np.ndarray]:
+    """Each agent's action with its first two numbers replaced by the move onto its nearest
+    landmark (clipped to the action box: a landmark out of reach is approached)."""
+    out = []
+    for p, a in zip(task.agents, actions, strict=True):
+        rel = task.landmarks - p
+        target = rel[int(np.argmin(np.einsum("ij,ij->i", rel, rel)))]
+        b = np.array(a, dtype=np.float32, copy=True)
+        b[:2] = np.clip(target / max_displacement, -1.0, 1.0)
+        out.append(b)
+    return out
+
+
+def _returns_from(r: np.ndarray, t: int, gamma: float) -> np.ndarray:
+    """Discounted return of each episode (row of ``r``) from step ``t``, the last reward
+    held after the horizon (as the critic bootstraps through it)."""
+    rest = r[:, t:]
+    disc = gamma ** np.arange(rest.shape[1])
+    return rest @ disc + gamma ** rest.shape[1] * r[:, -1] / (1 - gamma)
 
 
 def _q_and_grad(ln: Any, i: int, s: np.ndarray, a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -73,6 +106,8 @@ def diagnose_run(run: Any, episodes: int = 100) -> dict[str, float]:
     task = sc.task.build()
     rng, gamma, horizon = baseline_rng(0), ln.cfg.gamma, task.spec.horizon
     rewards, cover, angles, acts, states, slow_r, slow_a = [], [], [], [], [], [], []
+    end_dist, reach_r, reach_a = [], [], []
+    reach_at = max(0, horizon - REACH_BEFORE_END)
     for _ in range(episodes):
         start = rng.bit_generator.state
         st = task.reset(rng)
@@ -87,6 +122,7 @@ def diagnose_run(run: Any, episodes: int = 100) -> dict[str, float]:
             )
             angles.append(mean_pairwise_angle(task.headings))
             st = res.next_states
+        end_dist.append(coverage_distance(task.agents, task.landmarks))
         rng.bit_generator.state = start  # the same episode, its first action shrunk
         st = task.reset(rng)
         for t in range(horizon):
@@ -97,22 +133,33 @@ def diagnose_run(run: Any, episodes: int = 100) -> dict[str, float]:
             res = task.step(a)
             slow_r.append(float(res.rewards.mean()))
             st = res.next_states
+        rng.bit_generator.state = start  # once more, every agent sent onto a landmark
+        st = task.reset(rng)
+        for t in range(horizon):
+            a = ln.act(st, explore=False)
+            if t == reach_at:
+                a = _reach_actions(task, a, sc.task.max_displacement)
+                reach_a.append(np.concatenate(a))
+            res = task.step(a)
+            reach_r.append(float(res.rewards.mean()))
+            st = res.next_states
     r = np.asarray(rewards).reshape(episodes, horizon)
     r_slow = np.asarray(slow_r).reshape(episodes, horizon)
+    r_reach = np.asarray(reach_r).reshape(episodes, horizon)
     s, a = np.asarray(states, np.float32), np.asarray(acts, np.float64)
     d = ln.n_agents
     per_agent = a.reshape(len(a), d, -1)[:, :, :2].reshape(-1, 2)
     dirs = np.arctan2(per_agent[:, 1], per_agent[:, 0])
-    # the discounted return from each episode's first step, the last reward held after it
-    disc = gamma ** np.arange(horizon)
-    mc = r @ disc + gamma**horizon * r[:, -1] / (1 - gamma)
-    mc_slow = r_slow @ disc + gamma**horizon * r_slow[:, -1] / (1 - gamma)
+    mc, mc_slow = _returns_from(r, 0, gamma), _returns_from(r_slow, 0, gamma)
     first = np.arange(episodes) * horizon
-    q0, q_slow, radial = [], [], []
+    late = first + reach_at  # the same states in both replays: everything before is the policy
+    q0, q_slow, reach_gain, radial = [], [], [], []
     for i in range(d):
         q, g = _q_and_grad(ln, i, s, a.astype(np.float32))
         q0.append(q[first].mean())
         q_slow.append(_q_and_grad(ln, i, s[first], np.asarray(slow_a, np.float32))[0].mean())
+        q_reach = _q_and_grad(ln, i, s[late], np.asarray(reach_a, np.float32))[0]
+        reach_gain.append((q_reach - q[late]).mean())
         o, n = ln.act_offsets[i], ln.act_dims[i]
         ai, gi = a[:, o : o + n], g[:, o : o + n]
         norm = np.linalg.norm(ai, axis=1)
@@ -133,6 +180,11 @@ def diagnose_run(run: Any, episodes: int = 100) -> dict[str, float]:
         "q_slow": float(np.mean(q_slow)),
         "mc_slow": float(mc_slow.mean()),
         "q_radial": float(np.mean(radial)),
+        "end_distance": float(np.mean(end_dist)),
+        "reach_q_gain": float(np.mean(reach_gain)),
+        "reach_mc_gain": float(
+            (_returns_from(r_reach, reach_at, gamma) - _returns_from(r, reach_at, gamma)).mean()
+        ),
     }
 
 

@@ -303,6 +303,8 @@ def test_diagnose_agrees_with_the_post_hoc_evaluation(tmp_path: Path) -> None:
         assert 0.0 <= row[key] <= 1.0, key
     assert 0.0 < row["tanh_slope"] <= 1.0 and row["action_norm"] <= 2**0.5 + 1e-6
     assert np.isfinite(row["q"]) and np.isfinite(row["q_radial"]) and row["mc_return"] > 0
+    assert 0.0 <= row["end_distance"] <= 2 * 2**0.5
+    assert np.isfinite(row["reach_q_gain"]) and np.isfinite(row["reach_mc_gain"])
     r = _cli("diagnose", str(tmp_path / "run"), "--episodes", "2")
     assert r.returncode == 0 and "angle_factor" in r.stdout, r.stderr
     r = _cli("diagnose", str(tmp_path / "run"), "--episodes", "0")
