@@ -52,14 +52,14 @@ REACH_BEFORE_END = 10
 def _reach_actions(
     task: Any, actions: list[np.ndarray], max_displacement: float
 ) -> list[np.ndarray]:
-    """Each agent's action with its first two numbers replaced by the move onto its nearest
-    landmark (clipped to the action box: a landmark out of reach is approached)."""
+    """Each agent's action with its first two numbers replaced by the scripted greedy
+    rule's move onto its nearest landmark (a landmark out of reach is approached)."""
+    from learners.scripted import move_onto, nearest
+
     out = []
     for p, a in zip(task.agents, actions, strict=True):
-        rel = task.landmarks - p
-        target = rel[int(np.argmin(np.einsum("ij,ij->i", rel, rel)))]
         b = np.array(a, dtype=np.float32, copy=True)
-        b[:2] = np.clip(target / max_displacement, -1.0, 1.0)
+        b[:2] = move_onto(nearest(task.landmarks - p), 1.0 / max_displacement)
         out.append(b)
     return out
 

@@ -33,7 +33,18 @@ from channels.fields import FieldError
 from .config import LANDMARK_POLICIES, ScriptedConfig
 from .random_learner import FixedPolicyLearners
 
-__all__ = ["LANDMARK_POLICIES", "ScriptedConfig", "ScriptedLearners"]
+__all__ = ["LANDMARK_POLICIES", "ScriptedConfig", "ScriptedLearners", "move_onto", "nearest"]
+
+
+def nearest(rel: np.ndarray) -> np.ndarray:
+    """The row of ``rel`` (landmarks relative to an agent, [L, 2]) closest to the agent."""
+    return rel[int(np.argmin(np.einsum("ij,ij->i", rel, rel)))]
+
+
+def move_onto(target: np.ndarray, gain: float) -> np.ndarray:
+    """The 2 action numbers toward a relative ``target``: ``clip(gain * target, -1, 1)``,
+    which lands on it when ``gain`` is 1 / max_displacement and it is within reach."""
+    return np.clip(gain * np.asarray(target, dtype=np.float64), -1.0, 1.0).astype(np.float32)
 
 
 class ScriptedLearners(FixedPolicyLearners):
@@ -72,11 +83,8 @@ class ScriptedLearners(FixedPolicyLearners):
         lo = cfg.landmark_offset
         for i, (s, dim) in enumerate(zip(local_states, self.act_dims, strict=True)):
             rel = np.asarray(s, dtype=np.float64)[lo : lo + 2 * cfg.n_landmarks].reshape(-1, 2)
-            if cfg.policy == "own_landmark":
-                target = rel[i % cfg.n_landmarks]
-            else:
-                target = rel[int(np.argmin(np.einsum("ij,ij->i", rel, rel)))]
+            target = rel[i % cfg.n_landmarks] if cfg.policy == "own_landmark" else nearest(rel)
             a = np.zeros(dim, dtype=np.float32)
-            a[:2] = np.clip(cfg.gain * target, -1.0, 1.0)
+            a[:2] = move_onto(target, cfg.gain)
             out.append(a)
         return out
