@@ -26,12 +26,22 @@ and this module measures:
   what the critics (mean over agents) and the true discounted return from that step say
   the move is worth over the policy's own action. A policy that settles short of the
   landmarks while ``reach_q_gain`` <= 0 < ``reach_mc_gain`` is held there by its critic,
-  which has only seen the small exploring moves made where the policy rests.
+  which has only seen the small exploring moves made where the policy rests;
+- who covers which (as many landmarks as agents, at most ``ASSIGNMENT_MAX_AGENTS``; NaN
+  otherwise): an episode's end assignment is each agent's closest landmark at its end;
+  ``assignments`` counts the distinct end assignments, ``top_assignment_share`` is the share
+  of episodes ending in the most common one (1: a fixed assignment, as ``own_landmark``'s,
+  whatever the start), and ``matched_share`` the share ending in the assignment of least
+  total distance from the start positions (what a state-dependent split aims at; a fixed
+  one matches it in about 1 of D! episodes).
 """
 
 from __future__ import annotations
 
+import functools
+import itertools
 import math
+from collections import Counter
 from pathlib import Path
 from typing import Any
 
@@ -40,13 +50,66 @@ import pandas as pd
 
 from cosim.configload import ConfigError
 
-__all__ = ["diagnose_run", "diagnose_sweep"]
+__all__ = [
+    "assignment_measures",
+    "closest_landmarks",
+    "diagnose_run",
+    "diagnose_sweep",
+    "least_distance_assignment",
+]
 
 SATURATED = 0.99
 SLOW = 0.01
 """Length of the shrunk first action of ``q_slow`` / ``mc_slow``."""
 REACH_BEFORE_END = 10
 """Steps before an episode's end at which ``reach_*`` sends the agents onto the landmarks."""
+ASSIGNMENT_MAX_AGENTS = 8
+"""Most agents whose least-distance assignment is found by enumeration (8! = 40,320)."""
+
+
+@functools.cache
+def _permutations(n: int) -> np.ndarray:
+    return np.array(list(itertools.permutations(range(n))), dtype=np.intp)
+
+
+def _distances(agents: np.ndarray, landmarks: np.ndarray) -> np.ndarray:
+    diff = agents[:, None, :] - landmarks[None, :, :]
+    return np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
+
+
+def least_distance_assignment(agents: np.ndarray, landmarks: np.ndarray) -> tuple[int, ...]:
+    """The landmark of each agent in the one-to-one assignment of least total distance
+    (agents [D, 2], landmarks [D, 2]; D <= ``ASSIGNMENT_MAX_AGENTS``)."""
+    d = len(agents)
+    if len(landmarks) != d or d > ASSIGNMENT_MAX_AGENTS:
+        raise ValueError(f"needs as many landmarks as agents, at most {ASSIGNMENT_MAX_AGENTS}")
+    perms = _permutations(d)
+    cost = _distances(agents, landmarks)[np.arange(d), perms].sum(axis=1)
+    return tuple(int(k) for k in perms[int(np.argmin(cost))])
+
+
+def closest_landmarks(agents: np.ndarray, landmarks: np.ndarray) -> tuple[int, ...]:
+    """Each agent's closest landmark."""
+    return tuple(int(k) for k in _distances(agents, landmarks).argmin(axis=1))
+
+
+def assignment_measures(
+    starts: list[np.ndarray], ends: list[np.ndarray], landmarks: list[np.ndarray]
+) -> dict[str, float]:
+    """``assignments``, ``top_assignment_share`` and ``matched_share`` of the module
+    docstring over episodes with agent positions ``starts`` / ``ends`` (each [D, 2]) and
+    ``landmarks`` (each [L, 2]), one of each per episode."""
+    if not starts or len(starts[0]) != len(landmarks[0]) or len(starts[0]) > ASSIGNMENT_MAX_AGENTS:
+        nan = float("nan")
+        return {"assignments": nan, "top_assignment_share": nan, "matched_share": nan}
+    end = [closest_landmarks(p, lm) for p, lm in zip(ends, landmarks, strict=True)]
+    best = [least_distance_assignment(p, lm) for p, lm in zip(starts, landmarks, strict=True)]
+    counts = Counter(end)
+    return {
+        "assignments": float(len(counts)),
+        "top_assignment_share": counts.most_common(1)[0][1] / len(end),
+        "matched_share": float(np.mean([e == b for e, b in zip(end, best, strict=True)])),
+    }
 
 
 def _reach_actions(
@@ -107,10 +170,12 @@ def diagnose_run(run: Any, episodes: int = 100) -> dict[str, float]:
     rng, gamma, horizon = baseline_rng(0), ln.cfg.gamma, task.spec.horizon
     rewards, cover, angles, acts, states, slow_r, slow_a = [], [], [], [], [], [], []
     end_dist, reach_r, reach_a = [], [], []
+    starts, ends, sites = [], [], []
     reach_at = max(0, horizon - REACH_BEFORE_END)
     for _ in range(episodes):
         start = rng.bit_generator.state
         st = task.reset(rng)
+        starts.append(task.agents.copy())
         for _t in range(horizon):
             a = ln.act(st, explore=False)
             states.append(np.concatenate(st))
@@ -123,6 +188,8 @@ def diagnose_run(run: Any, episodes: int = 100) -> dict[str, float]:
             angles.append(mean_pairwise_angle(task.headings))
             st = res.next_states
         end_dist.append(coverage_distance(task.agents, task.landmarks))
+        ends.append(task.agents.copy())
+        sites.append(task.landmarks)
         rng.bit_generator.state = start  # the same episode, its first action shrunk
         st = task.reset(rng)
         for t in range(horizon):
@@ -185,6 +252,7 @@ def diagnose_run(run: Any, episodes: int = 100) -> dict[str, float]:
         "reach_mc_gain": float(
             (_returns_from(r_reach, reach_at, gamma) - _returns_from(r, reach_at, gamma)).mean()
         ),
+        **assignment_measures(starts, ends, sites),
     }
 
 
