@@ -252,10 +252,25 @@ def cmd_diagnose(args: argparse.Namespace) -> int:
 
     if args.episodes < 1:
         raise ConfigError("--episodes", "must be >= 1")
-    table = diagnose_sweep(Path(args.dir), args.episodes)
-    if args.csv:
-        from cosim.outputs import write_text
+    by_step = Path(args.by_step) if args.by_step else None
+    if by_step is not None and by_step.suffix != ".csv":
+        raise ConfigError("--by-step", "must name a .csv file (its figure goes beside it, .png)")
+    from cosim.outputs import write_text
 
+    if by_step is not None:  # any learner: written even where the table below has no row
+        from cosim.diagnose import plot_rewards_by_step, rewards_by_step
+
+        steps = rewards_by_step(Path(args.dir), args.episodes)
+        write_text(by_step, steps.to_csv(index=False))
+        plot_rewards_by_step(steps, by_step.with_suffix(".png"))
+    try:
+        table = diagnose_sweep(Path(args.dir), args.episodes)
+    except ConfigError:
+        if by_step is None:
+            raise
+        print(f"wrote {by_step}; no run of an actor-critic learner to diagnose", file=sys.stderr)
+        return 0
+    if args.csv:
         write_text(Path(args.csv), table.to_csv(index=False))
     shown = table.drop(columns=["run"]).set_index(["label", "seed"])
     sys.stdout.write(shown.to_string(float_format=lambda v: f"{v:.3f}") + "\n")
@@ -386,6 +401,12 @@ def parser() -> argparse.ArgumentParser:
     sp.add_argument("dir", help="a run or sweep directory")
     sp.add_argument("--episodes", type=int, default=100, help="noise-free episodes per run")
     sp.add_argument("--csv", help="also write one row per run to this CSV file")
+    sp.add_argument(
+        "--by-step",
+        metavar="FILE",
+        help="also write the reward at each step of an episode, per run and per fixed "
+        "baseline, to this CSV file, and its figure beside it (.png)",
+    )
     sp.set_defaults(func=cmd_diagnose)
     return p
 

@@ -34,6 +34,11 @@ and this module measures:
   whatever the start), and ``matched_share`` the share ending in the assignment of least
   total distance from the start positions (what a state-dependent split aims at; a fixed
   one matches it in about 1 of D! episodes).
+
+``rewards_by_step`` (``cosim diagnose --by-step FILE``) is the reward at each step of an
+episode, for every run with learners (any task, any learner) and for its task's fixed
+baselines, on the same episodes: where in an episode a policy gains or loses against them
+(the way there, or where it stops).
 """
 
 from __future__ import annotations
@@ -56,6 +61,8 @@ __all__ = [
     "diagnose_run",
     "diagnose_sweep",
     "least_distance_assignment",
+    "plot_rewards_by_step",
+    "rewards_by_step",
 ]
 
 SATURATED = 0.99
@@ -257,17 +264,82 @@ def diagnose_run(run: Any, episodes: int = 100) -> dict[str, float]:
 
 
 def diagnose_sweep(path: Path, episodes: int = 100) -> pd.DataFrame:
-    """One row per finished run with learners (label, seed, then :func:`diagnose_run`)."""
-    from cosim.results import Sweep, load
+    """One row per finished run of an actor-critic learner with a global critic (label,
+    seed, then :func:`diagnose_run`); runs of other learners (``random``, ``scripted``,
+    independent DDPG) are left out."""
+    from learners import ActorCriticLearners
 
-    res = load(path)
-    sw = res if isinstance(res, Sweep) else Sweep.of_run(res)
     rows = []
-    for e, run in sw.runs():
-        if run.files.learners.is_file():
+    for e, run in _finished(path):
+        ln = run.learners()
+        if isinstance(ln, ActorCriticLearners) and ln.GLOBAL_CRITIC:
             rows.append(
                 {"run": e.id, "label": e.label, "seed": e.seed, **diagnose_run(run, episodes)}
             )
     if not rows:
-        raise ConfigError(str(path), "has no finished run with learners.pt")
+        raise ConfigError(
+            str(path), "has no finished run of an actor-critic learner with a global critic"
+        )
     return pd.DataFrame(rows)
+
+
+def _finished(path: Path) -> list[tuple[Any, Any]]:
+    """(entry, run) of every finished run with learners under ``path`` (a run or sweep)."""
+    from cosim.results import Sweep, load
+
+    res = load(path)
+    sw = res if isinstance(res, Sweep) else Sweep.of_run(res)
+    found = [(e, run) for e, run in sw.runs() if run.files.learners.is_file()]
+    if not found:
+        raise ConfigError(str(path), "has no finished run with learners.pt")
+    return found
+
+
+def rewards_by_step(path: Path, episodes: int = 100) -> pd.DataFrame:
+    """Mean reward at each step (1..horizon) of ``episodes`` noise-free episodes (the
+    baselines' episodes) of every finished run under ``path`` and of the fixed baselines of
+    each task among them: columns label, seed (-1 for a baseline), step, reward."""
+    from cosim.evaluation import baseline_rng, baseline_step_rewards, step_rewards
+    from cosim.scenario import scenario_from_dict
+
+    rows: list[dict[str, Any]] = []
+    tasks: dict[str, Any] = {}
+
+    def add(label: str, seed: int, r: np.ndarray) -> None:
+        for t, v in enumerate(np.nanmean(r, axis=0), start=1):
+            rows.append({"label": label, "seed": seed, "step": t, "reward": float(v)})
+
+    for e, run in _finished(path):
+        task_cfg = scenario_from_dict(run.config).task
+        tasks.setdefault(repr(task_cfg), task_cfg)
+        task = task_cfg.build()
+        try:
+            add(e.label, e.seed, step_rewards(task, run.learners(), episodes, baseline_rng(0)))
+        finally:
+            task.close()
+    for k, task_cfg in enumerate(tasks.values()):
+        suffix = f" (task {k + 1})" if len(tasks) > 1 else ""
+        for label, r in baseline_step_rewards(task_cfg, episodes).items():
+            add(label + suffix, -1, r)
+    return pd.DataFrame(rows)
+
+
+def plot_rewards_by_step(table: pd.DataFrame, out: Path) -> None:
+    """The mean over seeds of each label's reward against the step (baselines dashed)."""
+    from cosim.report import _figure, _legend, _save
+
+    labels = list(dict.fromkeys(table["label"]))
+    fig, ax = _figure(curves=len(labels))
+    a = ax[0, 0]
+    for label in labels:
+        g = table[table["label"] == label]
+        m = g.groupby("step")["reward"].mean()
+        base = bool((g["seed"] < 0).all())
+        a.plot(
+            m.index, m.to_numpy(), ls="--" if base else "-", lw=1.2 if base else 1.8, label=label
+        )
+    a.set_xlabel("step of the episode")
+    a.set_ylabel("mean reward (noise-free)")
+    a.grid(alpha=0.3)
+    _legend(a)
+    _save(fig, out)

@@ -1,13 +1,16 @@
 """Noise-free evaluation of any learners on a task, and the baselines read beside them.
 
 ``episode_rewards`` is the one evaluation loop: the lockstep's periodic evaluation, the
-baselines and the post-hoc evaluation of a finished run's learners all use it, so their
-numbers are measured the same way. The baselines are
+baselines and the post-hoc evaluation of a finished run's learners all use it (and
+``step_rewards``, the same episodes step by step), so their numbers are measured the same
+way. The baselines are
 
 - ``random``: uniform actions (the ``random`` learner);
 - ``stand still``: the ``scripted`` constant action (0.001, 0) (every heading stays +x);
 - ``best constant``: the best constant action over a grid of sizes and two directions;
-- ``nearest landmark``: the ``scripted`` greedy rule (spread tasks only).
+- ``nearest landmark``: the ``scripted`` greedy rule (spread tasks only);
+- ``own landmark``: the ``scripted`` fixed assignment, agent i to landmark i (spread tasks
+  with several agents).
 
 They share their episodes: every policy is scored on the same draws of agents and
 landmarks (``baseline_rng``), so differences between them are not sampling noise of the
@@ -28,9 +31,11 @@ __all__ = [
     "BASELINE_EPISODES",
     "baseline_configs",
     "baseline_rng",
+    "baseline_step_rewards",
     "constant_grid",
     "episode_rewards",
     "measure_baselines",
+    "step_rewards",
 ]
 
 BASELINE_EPISODES = 500
@@ -40,23 +45,38 @@ GRID_EPISODES = 50
 STAND_STILL = (0.001, 0.0)
 
 
+def _play(
+    task: Any, learners: Any, episodes: int, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
+    """Mean reward over the agents at each step of ``episodes`` noise-free episodes
+    [episodes, horizon] (NaN after an early end) and each episode's length."""
+    horizon = task.spec.horizon
+    out = np.full((episodes, horizon), np.nan, dtype=np.float64)
+    lengths = np.zeros(episodes, dtype=np.int64)
+    for k in range(episodes):
+        states = task.reset(rng)
+        for t in range(horizon):
+            res = task.step(learners.act(states, explore=False))
+            out[k, t] = float(np.mean(res.rewards))
+            lengths[k] = t + 1
+            states = res.next_states
+            if res.done:
+                break
+    return out, lengths
+
+
 def episode_rewards(
     task: Any, learners: Any, episodes: int, rng: np.random.Generator
 ) -> np.ndarray:
     """Mean per-step reward of each of ``episodes`` noise-free episodes (``explore=False``)."""
-    out = np.empty(episodes, dtype=np.float64)
-    horizon = task.spec.horizon
-    for k in range(episodes):
-        states = task.reset(rng)
-        rs = []
-        for _t in range(horizon):
-            res = task.step(learners.act(states, explore=False))
-            rs.append(float(np.mean(res.rewards)))
-            states = res.next_states
-            if res.done:
-                break
-        out[k] = float(np.mean(rs))
-    return out
+    per_step, lengths = _play(task, learners, episodes, rng)
+    return np.array([float(np.mean(r[:n])) for r, n in zip(per_step, lengths, strict=True)])
+
+
+def step_rewards(task: Any, learners: Any, episodes: int, rng: np.random.Generator) -> np.ndarray:
+    """The rewards ``episode_rewards`` averages, step by step: [episodes, horizon], NaN
+    after an episode that ended early."""
+    return _play(task, learners, episodes, rng)[0]
 
 
 def baseline_rng(seed: int) -> np.random.Generator:
@@ -64,14 +84,17 @@ def baseline_rng(seed: int) -> np.random.Generator:
     return np.random.default_rng([int(seed), 0xBA5E])
 
 
-def _score(task_cfg: Any, learner_cfg: Any, episodes: int, seed: int) -> np.ndarray:
+def _score(
+    task_cfg: Any, learner_cfg: Any, episodes: int, seed: int, by_step: bool = False
+) -> np.ndarray:
     from cosim.tasks import build_task
     from learners import build_learners
 
     task = build_task(task_cfg)
     try:
         ln = build_learners(learner_cfg, task.spec.obs_dims, task.spec.act_dims, seed)
-        return episode_rewards(task, ln, episodes, baseline_rng(seed))
+        play = step_rewards if by_step else episode_rewards
+        return play(task, ln, episodes, baseline_rng(seed))
     finally:
         task.close()
 
@@ -169,3 +192,12 @@ def measure_baselines(
             "action": list(best),
         }
     return out
+
+
+def baseline_step_rewards(task_cfg: Any, episodes: int, seed: int = 0) -> dict[str, np.ndarray]:
+    """label -> :func:`step_rewards` of each fixed baseline of ``task_cfg`` (the best
+    constant's grid search left out) on the baselines' episodes."""
+    return {
+        label: _score(tcfg, lcfg, episodes, seed, by_step=True)
+        for label, (tcfg, lcfg) in baseline_configs(task_cfg).items()
+    }
