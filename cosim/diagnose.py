@@ -54,6 +54,7 @@ import numpy as np
 import pandas as pd
 
 from cosim.configload import ConfigError
+from cosim.tasks.spread import agent_landmark_distances
 
 __all__ = [
     "assignment_measures",
@@ -79,11 +80,6 @@ def _permutations(n: int) -> np.ndarray:
     return np.array(list(itertools.permutations(range(n))), dtype=np.intp)
 
 
-def _distances(agents: np.ndarray, landmarks: np.ndarray) -> np.ndarray:
-    diff = agents[:, None, :] - landmarks[None, :, :]
-    return np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
-
-
 def least_distance_assignment(agents: np.ndarray, landmarks: np.ndarray) -> tuple[int, ...]:
     """The landmark of each agent in the one-to-one assignment of least total distance
     (agents [D, 2], landmarks [D, 2]; D <= ``ASSIGNMENT_MAX_AGENTS``)."""
@@ -91,13 +87,13 @@ def least_distance_assignment(agents: np.ndarray, landmarks: np.ndarray) -> tupl
     if len(landmarks) != d or d > ASSIGNMENT_MAX_AGENTS:
         raise ValueError(f"needs as many landmarks as agents, at most {ASSIGNMENT_MAX_AGENTS}")
     perms = _permutations(d)
-    cost = _distances(agents, landmarks)[np.arange(d), perms].sum(axis=1)
+    cost = agent_landmark_distances(agents, landmarks)[np.arange(d), perms].sum(axis=1)
     return tuple(int(k) for k in perms[int(np.argmin(cost))])
 
 
 def closest_landmarks(agents: np.ndarray, landmarks: np.ndarray) -> tuple[int, ...]:
     """Each agent's closest landmark."""
-    return tuple(int(k) for k in _distances(agents, landmarks).argmin(axis=1))
+    return tuple(int(k) for k in agent_landmark_distances(agents, landmarks).argmin(axis=1))
 
 
 def assignment_measures(

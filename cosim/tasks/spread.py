@@ -61,6 +61,7 @@ __all__ = [
     "PAPER_TEXT_LAYOUT",
     "SpreadConfig",
     "SpreadTask",
+    "agent_landmark_distances",
     "coverage_distance",
     "mean_pairwise_angle",
     "spread_reward",
@@ -158,10 +159,15 @@ class SpreadConfig(TaskConfig):
         return SpreadTask(self)
 
 
+def agent_landmark_distances(agents: np.ndarray, landmarks: np.ndarray) -> np.ndarray:
+    """Distance of every agent to every landmark [D, L]; agents [D,2], landmarks [L,2]."""
+    diff = agents[:, None, :] - landmarks[None, :, :]
+    return np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
+
+
 def coverage_distance(agents: np.ndarray, landmarks: np.ndarray) -> float:
     """Mean over landmarks of the distance to the closest agent; agents [D,2], landmarks [L,2]."""
-    diff = agents[:, None, :] - landmarks[None, :, :]
-    dist = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
+    dist = agent_landmark_distances(agents, landmarks)
     return float(dist.min(axis=0).sum() / len(landmarks))
 
 
