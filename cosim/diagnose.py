@@ -154,8 +154,9 @@ def _q_and_grad(ln: Any, i: int, s: np.ndarray, a: np.ndarray) -> tuple[np.ndarr
     return q.detach().numpy(), g.numpy()[:, len(cols) : len(cols) + a.shape[1]]
 
 
-def diagnose_run(run: Any, episodes: int = 100) -> dict[str, float]:
-    """The measures of the module docstring for one finished run."""
+def diagnose_run(run: Any, episodes: int = 100, learners: Any = None) -> dict[str, float]:
+    """The measures of the module docstring for one finished run (``learners``: its
+    learners, already loaded, or None to load them)."""
     from cosim.evaluation import baseline_rng
     from cosim.scenario import scenario_from_dict
     from cosim.tasks.spread import SpreadConfig, coverage_distance, mean_pairwise_angle
@@ -164,7 +165,7 @@ def diagnose_run(run: Any, episodes: int = 100) -> dict[str, float]:
     sc = scenario_from_dict(run.config)
     if not isinstance(sc.task, SpreadConfig):
         raise ConfigError(str(run.path), "diagnose reads spread-task runs only")
-    ln = run.learners()
+    ln = run.learners() if learners is None else learners
     if not isinstance(ln, ActorCriticLearners) or not ln.GLOBAL_CRITIC:
         raise ConfigError(
             str(run.path), "diagnose needs an actor-critic learner with a global critic"
@@ -178,7 +179,7 @@ def diagnose_run(run: Any, episodes: int = 100) -> dict[str, float]:
     for _ in range(episodes):
         start = rng.bit_generator.state
         st = task.reset(rng)
-        starts.append(task.agents.copy())
+        starts.append(task.agents)
         for _t in range(horizon):
             a = ln.act(st, explore=False)
             states.append(np.concatenate(st))
@@ -191,7 +192,7 @@ def diagnose_run(run: Any, episodes: int = 100) -> dict[str, float]:
             angles.append(mean_pairwise_angle(task.headings))
             st = res.next_states
         end_dist.append(coverage_distance(task.agents, task.landmarks))
-        ends.append(task.agents.copy())
+        ends.append(task.agents)
         sites.append(task.landmarks)
         rng.bit_generator.state = start  # the same episode, its first action shrunk
         st = task.reset(rng)
@@ -270,7 +271,12 @@ def diagnose_sweep(path: Path, episodes: int = 100) -> pd.DataFrame:
         ln = run.learners()
         if isinstance(ln, ActorCriticLearners) and ln.GLOBAL_CRITIC:
             rows.append(
-                {"run": e.id, "label": e.label, "seed": e.seed, **diagnose_run(run, episodes)}
+                {
+                    "run": e.id,
+                    "label": e.label,
+                    "seed": e.seed,
+                    **diagnose_run(run, episodes, ln),
+                }
             )
     if not rows:
         raise ConfigError(
