@@ -171,7 +171,7 @@ def diagnose_run(run: Any, episodes: int = 100, learners: Any = None) -> dict[st
             str(run.path), "diagnose needs an actor-critic learner with a global critic"
         )
     task = sc.task.build()
-    rng, gamma, horizon = baseline_rng(0), ln.cfg.gamma, task.spec.horizon
+    rng, gamma, horizon = baseline_rng(0), ln.discount(), task.spec.horizon
     rewards, cover, angles, acts, states, slow_r, slow_a = [], [], [], [], [], [], []
     end_dist, reach_r, reach_a = [], [], []
     starts, ends, sites = [], [], []

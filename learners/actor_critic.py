@@ -39,7 +39,7 @@ from .config import ActorCriticConfig
 from .nets import MlpLayout, MlpPass
 from .noise import Exploration
 from .optim import make_optimizer
-from .schedules import actor_lr, critic_lr
+from .schedules import actor_lr, critic_lr, discount
 
 __all__ = ["ActorCriticLearners"]
 
@@ -406,6 +406,10 @@ class ActorCriticLearners(Learners):
             *self._actor_pass.activations(),
         ]
 
+    def discount(self) -> float:
+        """The discount the next train step's critic target uses (``learner.gamma_final``)."""
+        return discount(self.cfg, self.train_calls)
+
     def train_step(self) -> dict[str, float]:
         """One critic step, then one actor step (with the updated critic), then Polyak.
 
@@ -472,7 +476,7 @@ class ActorCriticLearners(Learners):
         # r + gamma * Q'(s', pi'(s')), with Q' zeroed after terminal steps (x * 1.0 == x,
         # so a task that never terminates gets the same numbers as without the factor)
         torch.mul(self._q_target, self._bootstrap, out=self._q_next)
-        torch.add(self._reward, self._q_next, alpha=cfg.gamma, out=self._target)
+        torch.add(self._reward, self._q_next, alpha=self.discount(), out=self._target)
         diff = torch.sub(self._q_online, self._target, out=self._diff)
         torch.mul(diff.unsqueeze(-1), dq_scale, out=self._dq)
         cp.backward(self._dq)

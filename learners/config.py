@@ -186,7 +186,19 @@ class ActorCriticConfig(LearnerConfig):
     exploration: ExplorationConfig = dataclasses.field(
         default_factory=ExplorationConfig, metadata=meta("exploration noise")
     )
-    gamma: float = param(0.9, doc="discount factor", ge=0.0, le=1.0)
+    gamma: float = param(0.9, doc="discount factor (the first, with a gamma_final)", ge=0.0, le=1.0)
+    gamma_final: float | None = param(
+        None,
+        doc="discount the schedule ends at, moving linearly from gamma over gamma_ramp "
+        "(None: gamma throughout)",
+        ge=0.0,
+        le=1.0,
+    )
+    gamma_ramp: tuple[int, ...] = param(
+        (0, 0),
+        doc="[first, last] train step of the linear move from gamma to gamma_final",
+        ge=0,
+    )
     tau: float = param(
         0.01, doc="Polyak rate of the target nets (joint actor and critic)", ge=0.0, le=1.0
     )
@@ -222,6 +234,9 @@ class ActorCriticConfig(LearnerConfig):
                 "learning_starts",
                 f"must be <= replay_capacity ({self.replay_capacity}), got {self.learning_starts}",
             )
+        if len(self.gamma_ramp) != 2 or self.gamma_ramp[0] > self.gamma_ramp[1]:
+            got = list(self.gamma_ramp)
+            raise FieldError("gamma_ramp", f"must be [first, last] with first <= last, got {got}")
         cols = self.critic_state_columns
         if cols is not None:
             if not cols:

@@ -29,7 +29,7 @@ import torch.nn.functional as F
 from torch import Tensor
 
 from .nets import MlpLayout
-from .schedules import actor_lr, critic_lr
+from .schedules import actor_lr, critic_lr, discount
 
 if TYPE_CHECKING:
     from .actor_critic import ActorCriticLearners
@@ -70,11 +70,16 @@ class Batch:
 
 class ReferenceUpdate:
     """The losses and gradients of one agent's update, for the learners ``ln`` (their
-    layouts, sizes and config); ``kind`` defaults to the learners' own."""
+    layouts, sizes and config); ``kind`` defaults to the learners' own. ``step`` is the
+    train step it reproduces (its discount, ``learner.gamma_final``); by default the
+    learners' next one."""
 
-    def __init__(self, ln: ActorCriticLearners, kind: str | None = None) -> None:
+    def __init__(
+        self, ln: ActorCriticLearners, kind: str | None = None, step: int | None = None
+    ) -> None:
         self.ln = ln
         self.kind = kind or ln.cfg.KIND
+        self.step = ln.train_calls if step is None else step
 
     # -- networks ----------------------------------------------------------------------
     def local(self, s: Tensor, j: int) -> Tensor:
@@ -129,7 +134,7 @@ class ReferenceUpdate:
             else:  # own target tower and target copies of the others
                 n = self.ln.n_agents
                 a2 = torch.cat([self.tower(actors[1, i, j], b.s2, j) for j in range(n)], 1)
-            return b.r + self.ln.cfg.gamma * b.bootstrap * self.q(critics[1, i], b.s2, a2, i)
+            return b.r + discount(self.ln.cfg, self.step) * b.bootstrap * self.q(critics[1, i], b.s2, a2, i)
 
     def critic_loss(self, theta: Tensor, y: Tensor, i: int, b: Batch) -> Tensor:
         a = self.own_action(b.a, i) if self.kind == "ddpg" else b.a
@@ -222,6 +227,7 @@ class PlainLoop:
                 g["lr"] = critic_lr(cfg.optimizer, self.n)
             for g in self.actor_opt[i].param_groups:
                 g["lr"] = actor_lr(cfg.optimizer, self.n)
+            ref.step = self.n
             y = ref.target(self.actors, self.critics, i, b)
             self.critic_opt[i].zero_grad()
             ref.critic_loss(self.theta[i], y, i, b).backward()

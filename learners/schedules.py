@@ -1,4 +1,4 @@
-"""Step-size schedules as functions of the number of gradient steps an agent has taken.
+"""Step-size and discount schedules as functions of the number of gradient steps taken.
 
 The paper's (A2) wants a critic step that is initially larger than the actor's and a ratio
 that tends to 1; the authors' code realises it with the two harmonic schedules below. The
@@ -13,9 +13,9 @@ from __future__ import annotations
 
 from typing import TypeVar
 
-from .config import OptimizerConfig
+from .config import ActorCriticConfig, OptimizerConfig
 
-__all__ = ["actor_lr", "critic_lr", "paper_actor_lr", "paper_critic_lr"]
+__all__ = ["actor_lr", "critic_lr", "discount", "paper_actor_lr", "paper_critic_lr"]
 
 N = TypeVar("N")
 
@@ -43,3 +43,21 @@ def critic_lr(cfg: OptimizerConfig, n: int) -> float:
     if cfg.schedule == "paper":
         return float(paper_critic_lr(float(n), cfg.critic_lr, cfg.decay_steps))
     return cfg.critic_lr
+
+
+def discount(cfg: ActorCriticConfig, n: int) -> float:
+    """The discount of the critic target at train step ``n`` (counted from 0).
+
+    ``gamma`` up to ``gamma_ramp[0]``, then linear to ``gamma_final``, reached at
+    ``gamma_ramp[1]`` and kept. A ramp lets a short-sighted critic first teach the actors
+    which station to head for (the immediate coverage gain) and a far-sighted one then teach
+    them to get there fast and stop on it.
+    """
+    if cfg.gamma_final is None:
+        return cfg.gamma
+    first, last = cfg.gamma_ramp
+    if n >= last:
+        return cfg.gamma_final
+    if n <= first:
+        return cfg.gamma
+    return cfg.gamma + (cfg.gamma_final - cfg.gamma) * (n - first) / (last - first)

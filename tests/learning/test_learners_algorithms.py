@@ -289,3 +289,40 @@ def test_the_plain_loop_takes_the_same_steps_as_the_learners(kind: str) -> None:
     start = make(KINDS[kind], [3, 3], [2, 2], seed=9)
     assert not torch.allclose(plain.critics[0], start.critics[0])
     assert not torch.allclose(plain.actors[0], start.actors[0])
+
+
+@pytest.mark.parametrize("kind", list(KINDS))
+def test_a_switched_discount_trains_as_the_final_one(kind: str) -> None:
+    """A ramp that is over before the first step gives the very steps of a constant
+    ``gamma_final``; a ramp not yet begun those of the first ``gamma``."""
+    switched = make(KINDS[kind], [3, 3], [2, 2], seed=4, gamma=0.3, gamma_final=0.9)
+    not_yet = make(KINDS[kind], [3, 3], [2, 2], seed=4, gamma_final=0.3, gamma_ramp=[50, 60])
+    plain = make(KINDS[kind], [3, 3], [2, 2], seed=4)  # gamma 0.9
+    for _ in range(3):
+        switched.train_step()
+        not_yet.train_step()
+        plain.train_step()
+    assert torch.equal(switched.critics, plain.critics)
+    assert torch.equal(switched.actors, plain.actors)
+    assert torch.equal(not_yet.critics, plain.critics)
+    low = make(KINDS[kind], [3, 3], [2, 2], seed=4, gamma=0.3)
+    low.train_step()
+    assert not torch.allclose(low.critics, plain.critics)
+
+
+@pytest.mark.parametrize("kind", list(KINDS))
+def test_a_ramped_discount_enters_the_critic_target(kind: str) -> None:
+    """Mid-ramp, the critic gradient is the reference's at that step's discount (0.6 here),
+    and not the one at either end of the ramp."""
+    ln = make(KINDS[kind], [3, 3], [2, 2], seed=5, gamma=0.3, gamma_final=0.9, gamma_ramp=[4, 6])
+    ln.train_calls = 5
+    assert ln.discount() == pytest.approx(0.6)
+    actors, critics = ln.actors.clone(), ln.critics.clone()
+    ref = ReferenceUpdate(ln, kind)
+    ln.train_step()
+    for i in range(ln.n_agents):
+        gc = ref.critic_grad(actors, critics, i)
+        assert torch.allclose(ln.critic_opt.grad[i], gc, rtol=1e-4, atol=1e-6), (kind, i)
+        for end in (4, 6):
+            other = ReferenceUpdate(ln, kind, step=end).critic_grad(actors, critics, i)
+            assert not torch.allclose(ln.critic_opt.grad[i], other, rtol=1e-3, atol=1e-6)
