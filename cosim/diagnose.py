@@ -33,7 +33,12 @@ and this module measures:
   of episodes ending in the most common one (1: a fixed assignment, as ``own_landmark``'s,
   whatever the start), and ``matched_share`` the share ending in the assignment of least
   total distance from the start positions (what a state-dependent split aims at; a fixed
-  one matches it in about 1 of D! episodes).
+  one matches it in about 1 of D! episodes);
+- the split against the way there: ``end_split_flown`` is the reward of each episode's end
+  assignment flown straight from the episode's start (every agent's move clipped per axis
+  toward its end landmark, the flight of ``own_landmark``, which no policy can beat for a
+  given split). Below it by what the policy loses on the way and where it stops; above
+  ``own_landmark``'s reward where its split is better than a fixed one.
 
 ``rewards_by_step`` (``cosim diagnose --by-step FILE``) is the reward at each step of an
 episode, for every run with learners (any task, any learner) and for its task's fixed
@@ -61,6 +66,7 @@ __all__ = [
     "closest_landmarks",
     "diagnose_run",
     "diagnose_sweep",
+    "fly_split",
     "least_distance_assignment",
     "plot_rewards_by_step",
     "rewards_by_step",
@@ -113,6 +119,21 @@ def assignment_measures(
         "top_assignment_share": counts.most_common(1)[0][1] / len(end),
         "matched_share": float(np.mean([e == b for e, b in zip(end, best, strict=True)])),
     }
+
+
+def fly_split(task: Any, split: tuple[int, ...], max_displacement: float) -> np.ndarray:
+    """The rewards of the rest of a spread episode (``task`` just reset) when agent i
+    heads straight for landmark ``split[i]``: each axis of its move clipped toward it, the
+    flight of ``own_landmark``, the closest to the landmark any policy can be at each step."""
+    from learners.scripted import move_onto
+
+    rewards = []
+    while True:
+        targets = task.landmarks[list(split)] - task.agents
+        res = task.step([move_onto(x, 1.0 / max_displacement) for x in targets])
+        rewards.append(float(res.rewards.mean()))
+        if res.done:
+            return np.asarray(rewards)
 
 
 def _reach_actions(
@@ -174,7 +195,7 @@ def diagnose_run(run: Any, episodes: int = 100, learners: Any = None) -> dict[st
     rng, gamma, horizon = baseline_rng(0), ln.discount(), task.spec.horizon
     rewards, cover, angles, acts, states, slow_r, slow_a = [], [], [], [], [], [], []
     end_dist, reach_r, reach_a = [], [], []
-    starts, ends, sites = [], [], []
+    starts, ends, sites, split_flown = [], [], [], []
     reach_at = max(0, horizon - REACH_BEFORE_END)
     for _ in range(episodes):
         start = rng.bit_generator.state
@@ -204,6 +225,10 @@ def diagnose_run(run: Any, episodes: int = 100, learners: Any = None) -> dict[st
             res = task.step(a)
             slow_r.append(float(res.rewards.mean()))
             st = res.next_states
+        rng.bit_generator.state = start  # the end split, flown straight from the start
+        task.reset(rng)
+        split = closest_landmarks(ends[-1], sites[-1])
+        split_flown.append(float(fly_split(task, split, sc.task.max_displacement).mean()))
         rng.bit_generator.state = start  # once more, every agent sent onto a landmark
         st = task.reset(rng)
         for t in range(horizon):
@@ -257,6 +282,7 @@ def diagnose_run(run: Any, episodes: int = 100, learners: Any = None) -> dict[st
             (_returns_from(r_reach, reach_at, gamma) - _returns_from(r, reach_at, gamma)).mean()
         ),
         **assignment_measures(starts, ends, sites),
+        "end_split_flown": float(np.mean(split_flown)),
     }
 
 

@@ -12,6 +12,7 @@ from cosim.diagnose import (
     ASSIGNMENT_MAX_AGENTS,
     assignment_measures,
     closest_landmarks,
+    fly_split,
     least_distance_assignment,
 )
 from cosim.tasks.spread import SpreadConfig
@@ -99,3 +100,46 @@ def test_the_least_distance_policy_matches_every_episode() -> None:
 def test_measures_are_nan_where_an_assignment_is_not_one_to_one() -> None:
     m = assignment_measures([np.zeros((2, 2))], [np.zeros((2, 2))], [np.zeros((3, 2))])
     assert all(math.isnan(v) for v in m.values())
+
+
+def test_flying_the_identity_split_is_own_landmark_step_for_step() -> None:
+    cfg = SpreadConfig(n_agents=4, n_landmarks=4, coordination=False, horizon=30)
+    task = cfg.build()
+    own = ScriptedLearners(
+        ScriptedConfig(policy="own_landmark", n_landmarks=4, gain=10.0),
+        task.spec.obs_dims,
+        task.spec.act_dims,
+        0,
+    )
+    for seed in range(5):
+        st = task.reset(np.random.default_rng(seed))
+        scripted = []
+        for _t in range(cfg.horizon):
+            res = task.step(own.act(st, explore=False))
+            scripted.append(float(res.rewards.mean()))
+            st = res.next_states
+        task.reset(np.random.default_rng(seed))
+        flown = fly_split(task, (0, 1, 2, 3), cfg.max_displacement)
+        assert flown == pytest.approx(scripted, abs=1e-6)  # its observations are float32
+
+
+def test_flying_the_uncrossed_split_beats_the_crossed_one() -> None:
+    # two agents on a line, each next to the other's landmark: flying the identity crosses
+    # them (both 1.8 away), the swap puts each 0.2 from its landmark, reached in 2 steps
+    cfg = SpreadConfig(
+        n_agents=2,
+        n_landmarks=2,
+        coordination=False,
+        horizon=20,
+        landmark_positions=(-0.9, 0.0, 0.9, 0.0),
+    )
+    task = cfg.build()
+    runs = {}
+    for split in [(0, 1), (1, 0)]:
+        task.reset(np.random.default_rng(0))
+        task._agents = np.array([[0.7, 0.0], [-0.7, 0.0]])
+        runs[split] = fly_split(task, split, cfg.max_displacement)
+    assert len(runs[(1, 0)]) == cfg.horizon
+    assert runs[(1, 0)][1:] == pytest.approx(1.0)  # on both landmarks from step 2 on
+    assert runs[(0, 1)].mean() < runs[(1, 0)].mean()
+    assert runs[(0, 1)][-1] == pytest.approx(1.0)  # 1.6 away: 16 steps, within 20

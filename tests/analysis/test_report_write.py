@@ -306,6 +306,7 @@ def test_diagnose_agrees_with_the_post_hoc_evaluation(tmp_path: Path) -> None:
     assert 0.0 <= row["end_distance"] <= 2 * 2**0.5
     assert np.isfinite(row["reach_q_gain"]) and np.isfinite(row["reach_mc_gain"])
     assert np.isnan(row["matched_share"])  # 2 agents, 3 landmarks: no one-to-one assignment
+    assert 0.0 < row["end_split_flown"] <= 1.0
     r = _cli("diagnose", str(tmp_path / "run"), "--episodes", "2")
     assert r.returncode == 0 and "angle_factor" in r.stdout, r.stderr
     r = _cli("diagnose", str(tmp_path / "run"), "--episodes", "0")
