@@ -134,7 +134,8 @@ class ReferenceUpdate:
             else:  # own target tower and target copies of the others
                 n = self.ln.n_agents
                 a2 = torch.cat([self.tower(actors[1, i, j], b.s2, j) for j in range(n)], 1)
-            return b.r + discount(self.ln.cfg, self.step) * b.bootstrap * self.q(critics[1, i], b.s2, a2, i)
+            gamma = discount(self.ln.cfg, self.step)
+            return b.r + gamma * b.bootstrap * self.q(critics[1, i], b.s2, a2, i)
 
     def critic_loss(self, theta: Tensor, y: Tensor, i: int, b: Batch) -> Tensor:
         a = self.own_action(b.a, i) if self.kind == "ddpg" else b.a
