@@ -105,8 +105,15 @@ def test_a_second_signal_exits_at_once(tmp_path: Path) -> None:
         assert stopping.requested() == signal.SIGTERM
     assert stopping.requested() is None
     proc.send_signal(signal.SIGTERM)
-    time.sleep(0.1)  # two at once would reach the handler as one
-    proc.send_signal(signal.SIGTERM)
+    # two signals that arrive before the child runs its handler reach it as one (a busy
+    # machine may not schedule it between them), so keep signalling until one lands after
+    # the first was handled: that one must kill at once, long before the graceful stop's
+    # checkpoint about a second away
+    end = time.monotonic() + 60
+    while proc.poll() is None and time.monotonic() < end:
+        time.sleep(0.05)
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGTERM)
     proc.communicate(timeout=60)
     assert proc.returncode == -signal.SIGTERM  # killed by the signal itself, no grace
     assert not (out / "summary.json").exists()
