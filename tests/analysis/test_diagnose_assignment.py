@@ -15,7 +15,7 @@ from cosim.diagnose import (
     fly_split,
     least_distance_assignment,
 )
-from cosim.tasks.spread import SpreadConfig
+from cosim.tasks.spread import SpreadConfig, SpreadTask
 from learners.config import ScriptedConfig
 from learners.scripted import ScriptedLearners, move_onto
 
@@ -44,18 +44,23 @@ def test_least_distance_refuses_unequal_counts_and_too_many_agents() -> None:
         least_distance_assignment(np.zeros((n, 2)), np.zeros((n, 2)))
 
 
+def _own_landmark(task: SpreadTask) -> ScriptedLearners:
+    """The scripted ``own_landmark`` agents of a 4-agent, 4-landmark spread task."""
+    return ScriptedLearners(
+        ScriptedConfig(policy="own_landmark", n_landmarks=4, gain=10.0),
+        task.spec.obs_dims,
+        task.spec.act_dims,
+        0,
+    )
+
+
 def _episodes(policy: str, n: int) -> tuple[list[np.ndarray], ...]:
     """Start and end positions and landmarks of ``n`` episodes of a scripted policy on a
     4-agent spread task with landmarks redrawn every episode; "least_distance" heads each
     agent for its landmark of the start's least-distance assignment."""
     cfg = SpreadConfig(n_agents=4, n_landmarks=4, coordination=False, horizon=40)
     task = cfg.build()
-    own = ScriptedLearners(
-        ScriptedConfig(policy="own_landmark", n_landmarks=4, gain=10.0),
-        task.spec.obs_dims,
-        task.spec.act_dims,
-        0,
-    )
+    own = _own_landmark(task)
     rng = np.random.default_rng(5)
     starts, ends, sites = [], [], []
     for _ in range(n):
@@ -105,12 +110,7 @@ def test_measures_are_nan_where_an_assignment_is_not_one_to_one() -> None:
 def test_flying_the_identity_split_is_own_landmark_step_for_step() -> None:
     cfg = SpreadConfig(n_agents=4, n_landmarks=4, coordination=False, horizon=30)
     task = cfg.build()
-    own = ScriptedLearners(
-        ScriptedConfig(policy="own_landmark", n_landmarks=4, gain=10.0),
-        task.spec.obs_dims,
-        task.spec.act_dims,
-        0,
-    )
+    own = _own_landmark(task)
     for seed in range(5):
         st = task.reset(np.random.default_rng(seed))
         scripted = []
