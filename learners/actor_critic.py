@@ -411,15 +411,19 @@ class ActorCriticLearners(Learners):
         return discount(self.cfg, self.train_calls)
 
     def train_step(self) -> dict[str, float]:
-        """One critic step, then one actor step (with the updated critic), then Polyak.
+        """``updates_per_step`` gradient steps, each a critic step, then an actor step (with
+        the updated critic), then Polyak; the metrics are the last gradient step's.
 
         This is the order of the authors' code. Agents whose replay is below
-        ``learning_starts`` are masked: nothing of theirs changes.
+        ``learning_starts`` are masked: nothing of theirs changes. The step sizes, the
+        discount schedule and ``train_calls`` count gradient steps, not calls.
         """
         mask = self.ready()
         if not any(mask):
             return {}
         with torch.no_grad():
+            for _ in range(self.cfg.updates_per_step - 1):
+                self._train(mask)
             return self._train(mask)
 
     def _coefs(self, mask: list[bool]) -> tuple[Tensor, ...]:

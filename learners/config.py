@@ -203,6 +203,12 @@ class ActorCriticConfig(LearnerConfig):
         0.01, doc="Polyak rate of the target nets (joint actor and critic)", ge=0.0, le=1.0
     )
     batch_size: int = param(128, doc="minibatch size, sampled without replacement", gt=0)
+    updates_per_step: int = param(
+        1,
+        doc="gradient steps (critic, actor, Polyak; each on a fresh minibatch) per "
+        "environment step: the update-to-data ratio",
+        gt=0,
+    )
     learning_starts: int = param(
         1280, doc="an agent trains once its replay holds this many tuples (10 x batch)", gt=0
     )

@@ -326,3 +326,23 @@ def test_a_ramped_discount_enters_the_critic_target(kind: str) -> None:
         for end in (4, 6):
             other = ReferenceUpdate(ln, kind, step=end).critic_grad(actors, critics, i)
             assert not torch.allclose(ln.critic_opt.grad[i], other, rtol=1e-3, atol=1e-6)
+
+
+@pytest.mark.parametrize("kind", list(KINDS))
+def test_updates_per_step_are_that_many_gradient_steps(kind: str) -> None:
+    """One call with ``updates_per_step: 3`` is three calls with 1, bit for bit (sampler
+    draws, step sizes, the discount ramp and Polyak), and counts three train calls."""
+    ramp = {"gamma": 0.3, "gamma_final": 0.9, "gamma_ramp": [1, 5]}
+    triple = make(KINDS[kind], [3, 3], [2, 2], seed=6, updates_per_step=3, **ramp)
+    single = make(KINDS[kind], [3, 3], [2, 2], seed=6, **ramp)
+    for _ in range(2):
+        metrics = triple.train_step()
+        for _ in range(3):
+            last = single.train_step()
+        assert metrics == last
+    assert triple.train_calls == single.train_calls == 6
+    assert torch.equal(triple.critics, single.critics)
+    assert torch.equal(triple.actors, single.actors)
+    once = make(KINDS[kind], [3, 3], [2, 2], seed=6, **ramp)
+    once.train_step()
+    assert not torch.equal(once.critics, triple.critics)
