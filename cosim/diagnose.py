@@ -39,6 +39,10 @@ and this module measures:
   toward its end landmark, the flight of ``own_landmark``, which no policy can beat for a
   given split). Below it by what the policy loses on the way and where it stops; above
   ``own_landmark``'s reward where its split is better than a fixed one.
+  ``least_split_flown`` is the same flight of the least-distance assignment at the start
+  (NaN where ``matched_share`` is): a reference for what a state-dependent split can be
+  worth. It is not a baseline policy, but it is within the agents' reach: with the
+  observation ``[landmarks, others]`` each of them sees the whole configuration.
 
 ``rewards_by_step`` (``cosim diagnose --by-step FILE``) is the reward at each step of an
 episode, for every run with learners (any task, any learner) and for its task's fixed
@@ -195,7 +199,7 @@ def diagnose_run(run: Any, episodes: int = 100, learners: Any = None) -> dict[st
     rng, gamma, horizon = baseline_rng(0), ln.discount(), task.spec.horizon
     rewards, cover, angles, acts, states, slow_r, slow_a = [], [], [], [], [], [], []
     end_dist, reach_r, reach_a = [], [], []
-    starts, ends, sites, split_flown = [], [], [], []
+    starts, ends, sites, split_flown, least_flown = [], [], [], [], []
     reach_at = max(0, horizon - REACH_BEFORE_END)
     for _ in range(episodes):
         start = rng.bit_generator.state
@@ -229,6 +233,11 @@ def diagnose_run(run: Any, episodes: int = 100, learners: Any = None) -> dict[st
         task.reset(rng)
         split = closest_landmarks(ends[-1], sites[-1])
         split_flown.append(float(fly_split(task, split, sc.task.max_displacement).mean()))
+        if len(sites[-1]) == len(starts[-1]) <= ASSIGNMENT_MAX_AGENTS:
+            rng.bit_generator.state = start  # the least-distance split, flown straight
+            task.reset(rng)
+            least = least_distance_assignment(starts[-1], sites[-1])
+            least_flown.append(float(fly_split(task, least, sc.task.max_displacement).mean()))
         rng.bit_generator.state = start  # once more, every agent sent onto a landmark
         st = task.reset(rng)
         for t in range(horizon):
@@ -283,6 +292,7 @@ def diagnose_run(run: Any, episodes: int = 100, learners: Any = None) -> dict[st
         ),
         **assignment_measures(starts, ends, sites),
         "end_split_flown": float(np.mean(split_flown)),
+        "least_split_flown": float(np.mean(least_flown)) if least_flown else float("nan"),
     }
 
 

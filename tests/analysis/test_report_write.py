@@ -307,6 +307,7 @@ def test_diagnose_agrees_with_the_post_hoc_evaluation(tmp_path: Path) -> None:
     assert np.isfinite(row["reach_q_gain"]) and np.isfinite(row["reach_mc_gain"])
     assert np.isnan(row["matched_share"])  # 2 agents, 3 landmarks: no one-to-one assignment
     assert 0.0 < row["end_split_flown"] <= 1.0
+    assert np.isnan(row["least_split_flown"])  # likewise
     r = _cli("diagnose", str(tmp_path / "run"), "--episodes", "2")
     assert r.returncode == 0 and "angle_factor" in r.stdout, r.stderr
     r = _cli("diagnose", str(tmp_path / "run"), "--episodes", "0")
@@ -404,3 +405,43 @@ def test_a_learning_grid_is_read_against_its_key_per_task(tmp_path: Path) -> Non
     assert len(runs) == 6
     md = (rep / "report.md").read_text()
     assert "## Against task.n_landmarks" in md and "final train reward: series" in md
+
+
+def test_diagnose_flies_each_start_s_least_distance_split(tmp_path: Path) -> None:
+    """``least_split_flown`` is the mean reward of the start's least-distance assignment
+    flown straight, on the evaluation's episodes (here two agents and two stations)."""
+    from cosim.diagnose import diagnose_sweep, fly_split, least_distance_assignment
+    from cosim.evaluation import baseline_rng
+    from cosim.runner import run_to_dir
+    from cosim.scenario import scenario_from_dict
+
+    task_cfg = {
+        "kind": "spread",
+        "n_agents": 2,
+        "n_landmarks": 2,
+        "coordination": False,
+        "landmark_positions": [-0.5, 0.0, 0.5, 0.0],
+    }
+    sc = scenario_from_dict(
+        {
+            "steps": 100,
+            "network": {"topology": {"kind": "full", "n_agents": 2}},
+            "task": task_cfg,
+            "learner": {
+                "kind": "3dpg",
+                "critic": {"hidden": [16, 8]},
+                "batch_size": 16,
+                "learning_starts": 32,
+            },
+        }
+    )
+    run_to_dir(sc, tmp_path / "run", progress=False)
+    row = diagnose_sweep(tmp_path / "run", episodes=6).iloc[0]
+    task, rng, by_hand, splits = sc.task.build(), baseline_rng(0), [], set()
+    for _ in range(6):
+        task.reset(rng)
+        split = least_distance_assignment(task.agents, task.landmarks)
+        splits.add(split)
+        by_hand.append(fly_split(task, split, sc.task.max_displacement).mean())
+    assert splits == {(0, 1), (1, 0)}  # both splits occur, so a fixed one would not match
+    assert row["least_split_flown"] == pytest.approx(np.mean(by_hand), abs=1e-12)
