@@ -6,6 +6,7 @@ import json
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -278,26 +279,26 @@ def test_baselines_of_several_tasks_are_named_by_their_labels_shared_prefix() ->
     assert ax.get_legend().get_bbox_to_anchor().x0 > ax.bbox.x1 - 1
 
 
-def test_diagnose_agrees_with_the_post_hoc_evaluation(tmp_path: Path) -> None:
+def _diagnosed_3dpg_run(
+    run_dir: Path, scenario: dict, critic: list[int], episodes: int
+) -> tuple[Any, pd.Series]:
+    """A short 3DPG run of ``scenario`` (steps, task, network) in ``run_dir`` and its
+    ``cosim diagnose`` row on ``episodes`` episodes."""
     from cosim.diagnose import diagnose_sweep
-    from cosim.results import load_run
     from cosim.runner import run_to_dir
     from cosim.scenario import scenario_from_dict
 
-    sc = scenario_from_dict(
-        {
-            "steps": 150,
-            "task": {"kind": "spread"},
-            "learner": {
-                "kind": "3dpg",
-                "critic": {"hidden": [32, 16]},
-                "batch_size": 16,
-                "learning_starts": 32,
-            },
-        }
-    )
-    run_to_dir(sc, tmp_path / "run", progress=False)
-    row = diagnose_sweep(tmp_path / "run", episodes=4).iloc[0]
+    learner = {"kind": "3dpg", "critic": {"hidden": critic}, "batch_size": 16}
+    sc = scenario_from_dict({**scenario, "learner": {**learner, "learning_starts": 32}})
+    run_to_dir(sc, run_dir, progress=False)
+    return sc, diagnose_sweep(run_dir, episodes=episodes).iloc[0]
+
+
+def test_diagnose_agrees_with_the_post_hoc_evaluation(tmp_path: Path) -> None:
+    from cosim.results import load_run
+
+    spread = {"steps": 150, "task": {"kind": "spread"}}
+    _, row = _diagnosed_3dpg_run(tmp_path / "run", spread, [32, 16], episodes=4)
     assert row["reward"] == pytest.approx(load_run(tmp_path / "run").evaluate(4), abs=1e-12)
     for key in ("coverage", "angle_factor", "saturated", "direction_R"):
         assert 0.0 <= row[key] <= 1.0, key
@@ -410,10 +411,8 @@ def test_a_learning_grid_is_read_against_its_key_per_task(tmp_path: Path) -> Non
 def test_diagnose_flies_each_start_s_least_distance_split(tmp_path: Path) -> None:
     """``least_split_flown`` is the mean reward of the start's least-distance assignment
     flown straight, on the evaluation's episodes (here two agents and two stations)."""
-    from cosim.diagnose import diagnose_sweep, fly_split, least_distance_assignment
+    from cosim.diagnose import fly_split, least_distance_assignment
     from cosim.evaluation import baseline_rng
-    from cosim.runner import run_to_dir
-    from cosim.scenario import scenario_from_dict
 
     task_cfg = {
         "kind": "spread",
@@ -422,21 +421,8 @@ def test_diagnose_flies_each_start_s_least_distance_split(tmp_path: Path) -> Non
         "coordination": False,
         "landmark_positions": [-0.5, 0.0, 0.5, 0.0],
     }
-    sc = scenario_from_dict(
-        {
-            "steps": 100,
-            "network": {"topology": {"kind": "full", "n_agents": 2}},
-            "task": task_cfg,
-            "learner": {
-                "kind": "3dpg",
-                "critic": {"hidden": [16, 8]},
-                "batch_size": 16,
-                "learning_starts": 32,
-            },
-        }
-    )
-    run_to_dir(sc, tmp_path / "run", progress=False)
-    row = diagnose_sweep(tmp_path / "run", episodes=6).iloc[0]
+    two = {"steps": 100, "network": {"topology": {"kind": "full", "n_agents": 2}}}
+    sc, row = _diagnosed_3dpg_run(tmp_path / "run", {**two, "task": task_cfg}, [16, 8], 6)
     task, rng, by_hand, splits = sc.task.build(), baseline_rng(0), [], set()
     for _ in range(6):
         task.reset(rng)
