@@ -63,6 +63,7 @@ import numpy as np
 import pandas as pd
 
 from cosim.configload import ConfigError
+from cosim.tasks.base import step_score
 from cosim.tasks.spread import agent_landmark_distances
 
 __all__ = [
@@ -135,7 +136,7 @@ def fly_split(task: Any, split: tuple[int, ...], max_displacement: float) -> np.
     while True:
         targets = task.landmarks[list(split)] - task.agents
         res = task.step([move_onto(x, 1.0 / max_displacement) for x in targets])
-        rewards.append(float(res.rewards.mean()))
+        rewards.append(step_score(res))
         if res.done:
             return np.asarray(rewards)
 
@@ -210,7 +211,7 @@ def diagnose_run(run: Any, episodes: int = 100, learners: Any = None) -> dict[st
             states.append(np.concatenate(st))
             acts.append(np.concatenate(a))
             res = task.step(a)
-            rewards.append(float(res.rewards.mean()))
+            rewards.append(step_score(res))
             cover.append(
                 math.exp(-coverage_distance(task.agents, task.landmarks) / sc.task.coverage_scale)
             )
@@ -227,7 +228,7 @@ def diagnose_run(run: Any, episodes: int = 100, learners: Any = None) -> dict[st
                 a = [x * np.float32(SLOW / max(float(np.linalg.norm(x)), 1e-12)) for x in a]
                 slow_a.append(np.concatenate(a))
             res = task.step(a)
-            slow_r.append(float(res.rewards.mean()))
+            slow_r.append(step_score(res))
             st = res.next_states
         rng.bit_generator.state = start  # the end split, flown straight from the start
         task.reset(rng)
@@ -246,7 +247,7 @@ def diagnose_run(run: Any, episodes: int = 100, learners: Any = None) -> dict[st
                 a = _reach_actions(task, a, sc.task.max_displacement)
                 reach_a.append(np.concatenate(a))
             res = task.step(a)
-            reach_r.append(float(res.rewards.mean()))
+            reach_r.append(step_score(res))
             st = res.next_states
     r = np.asarray(rewards).reshape(episodes, horizon)
     r_slow = np.asarray(slow_r).reshape(episodes, horizon)

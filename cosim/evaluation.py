@@ -27,6 +27,8 @@ from typing import Any
 
 import numpy as np
 
+from cosim.tasks.base import step_score
+
 __all__ = [
     "BASELINE_EPISODES",
     "baseline_configs",
@@ -57,7 +59,7 @@ def _play(
         states = task.reset(rng)
         for t in range(horizon):
             res = task.step(learners.act(states, explore=False))
-            out[k, t] = float(np.mean(res.rewards))
+            out[k, t] = step_score(res)
             lengths[k] = t + 1
             states = res.next_states
             if res.done:

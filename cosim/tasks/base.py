@@ -24,6 +24,7 @@ __all__ = [
     "TaskSpec",
     "check_actions",
     "param",
+    "step_score",
 ]
 
 
@@ -67,6 +68,16 @@ class StepResult(NamedTuple):
     """True when the step reached a terminal state of the game: nothing is earned after it,
     so a learner must not bootstrap a value beyond it. An episode cut off by a time limit
     (truncation, the paper's fixed horizon) has ``done`` without ``terminated``."""
+    score: float | None = None
+    """The step's team score, what training curves, evaluations, baselines and reports
+    average; None: the mean of ``rewards``. A task whose learning rewards are shaped per agent
+    (difference rewards) sets it, so shaped runs are scored like every other run."""
+
+
+def step_score(res: StepResult) -> float:
+    """The number a step contributes to reported rewards (see ``StepResult.score``)."""
+    score = getattr(res, "score", None)
+    return float(np.mean(res.rewards)) if score is None else float(score)
 
 
 @runtime_checkable

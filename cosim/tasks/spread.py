@@ -11,6 +11,14 @@ same number):
 
 with the distance scale s = `coverage_scale`, 1 in the paper.
 
+Learning rewards (`reward`): "global" (the paper's) gives every agent r. "difference" gives
+agent i its difference reward r - r_{-i}, where r_{-i} is the same formula with agent i left
+out (its position and heading): what the team would earn were agent i absent. Agent i's
+action does not move r_{-i} at the next state, so r_{-i} only takes from agent i's signal
+what the others did; it is zero for an agent that covers no landmark. It is a local reward
+structure in the paper's sense (every agent its own r^i, Section 2). Either way the step's
+score (what runs, evaluations and baselines report) is the global r.
+
 Order of operations in `step`: clip actions to [-1, 1] -> scale to displacements -> update
 headings -> move -> clip positions -> count the step -> reward on the *new* positions and
 headings -> `done` if the step count reached `horizon` -> observations of the new state.
@@ -59,6 +67,7 @@ __all__ = [
     "AUTHORS_LAYOUT",
     "OBS_COMPONENTS",
     "PAPER_TEXT_LAYOUT",
+    "REWARD_KINDS",
     "SpreadConfig",
     "SpreadTask",
     "agent_landmark_distances",
@@ -72,6 +81,9 @@ AUTHORS_LAYOUT = ("landmarks",)
 """6 numbers for 3 landmarks: the size of the authors' code (986-parameter actor)."""
 PAPER_TEXT_LAYOUT = ("landmarks", "others")
 """8 numbers for 2 agents and 3 landmarks: what the paper's text describes."""
+
+REWARD_KINDS = ("global", "difference")
+"""What each agent learns from: the shared reward, or its difference reward."""
 
 _MIN_MOVE = 1e-12
 """Displacements shorter than this do not change the heading."""
@@ -113,6 +125,13 @@ class SpreadConfig(TaskConfig):
         doc="local state components, in order (see module docstring)",
         choices=OBS_COMPONENTS,
     )
+    reward: str = param(
+        "global",
+        doc="learning rewards: global (every agent the team's reward, the paper's) or "
+        "difference (agent i the team's reward minus the team's without agent i); runs "
+        "are scored by the team's reward either way",
+        choices=REWARD_KINDS,
+    )
 
     def _check(self) -> None:
         if not self.observation:
@@ -121,6 +140,8 @@ class SpreadConfig(TaskConfig):
             raise FieldError("observation", f"repeated component in {self.observation}")
         if self.obs_dim() < 1:
             raise FieldError("observation", f"{self.observation} is empty for one agent")
+        if self.reward == "difference" and self.n_agents < 2:
+            raise FieldError("reward", "difference needs n_agents >= 2 (one agent has no team)")
         given = len(self.landmark_positions)
         if given and given != 2 * self.n_landmarks:
             raise FieldError(
@@ -303,8 +324,28 @@ class SpreadTask:
             self.cfg.coverage_scale,
         )
         self._done = self._t >= self.cfg.horizon
-        rewards = np.full(self.cfg.n_agents, r, dtype=np.float64)
-        return StepResult(self._observe(), rewards, self._done)
+        if self.cfg.reward == "global":
+            rewards = np.full(self.cfg.n_agents, r, dtype=np.float64)
+            return StepResult(self._observe(), rewards, self._done)
+        rewards = r - self._rewards_without_each()
+        return StepResult(self._observe(), rewards, self._done, score=r)
+
+    def _rewards_without_each(self) -> np.ndarray:
+        """r_{-i} for every agent i: the team's reward with agent i left out [D]."""
+        assert self._agents is not None
+        keep = ~np.eye(self.cfg.n_agents, dtype=bool)
+        return np.array(
+            [
+                spread_reward(
+                    self._agents[k],
+                    self._landmarks,
+                    self._headings[k],
+                    self.cfg.coordination,
+                    self.cfg.coverage_scale,
+                )
+                for k in keep
+            ]
+        )
 
     def close(self) -> None:
         """Nothing to release."""
