@@ -7,6 +7,7 @@ that does not hold; the project's own tests run it over every registered task ki
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Callable
 from typing import Any
 
@@ -52,6 +53,9 @@ def _episode(task: Task, rng: np.random.Generator, act_rng: np.random.Generator)
         rewards = np.asarray(res.rewards)
         if rewards.shape != (spec.n_agents,) or not np.all(np.isfinite(rewards)):
             _fail(f"step(): rewards must be {spec.n_agents} finite numbers, got {rewards!r:.80}")
+        score = getattr(res, "score", None)
+        if score is not None and not (isinstance(score, float | int) and math.isfinite(score)):
+            _fail(f"step(): score must be None or a finite number, got {score!r:.80}")
         if not isinstance(res.done, bool | np.bool_):
             _fail(f"step(): done must be a bool, got {type(res.done).__name__}")
         terminated = getattr(res, "terminated", False)
@@ -59,7 +63,7 @@ def _episode(task: Task, rng: np.random.Generator, act_rng: np.random.Generator)
             _fail(f"step(): terminated must be a bool, got {type(terminated).__name__}")
         if terminated and not res.done:
             _fail("step(): terminated is True but done is False (a terminal step ends the epoch)")
-        trace.append((states, rewards.astype(np.float64), bool(res.done)))
+        trace.append((states, rewards.astype(np.float64), bool(res.done), score))
         if res.done:
             return trace
         if t == spec.horizon:
@@ -70,8 +74,8 @@ def _episode(task: Task, rng: np.random.Generator, act_rng: np.random.Generator)
 def _same(a: list[Any], b: list[Any]) -> bool:
     def flat(trace: list[Any]) -> list[Any]:
         out: list[Any] = [x.tobytes() for x in trace[0]]
-        for states, rewards, done in trace[1:]:
-            out += [x.tobytes() for x in states] + [rewards.tobytes(), done]
+        for states, rewards, done, score in trace[1:]:
+            out += [x.tobytes() for x in states] + [rewards.tobytes(), done, score]
         return out
 
     return flat(a) == flat(b)

@@ -57,9 +57,11 @@ def test_every_task_kind_conforms(kind: str) -> None:
 
 @pytest.mark.parametrize("n", [4, 8])
 @pytest.mark.parametrize("fixed", [False, True])
-def test_the_many_agent_spread_settings_conform(n: int, fixed: bool) -> None:
+@pytest.mark.parametrize("reward", ["global", "difference"])
+def test_the_many_agent_spread_settings_conform(n: int, fixed: bool, reward: str) -> None:
     """The settings of the many-agent studies: as many landmarks as agents, coverage, the
-    landmarks redrawn every epoch or fixed (scenarios/multihop_study.yaml)."""
+    landmarks redrawn every epoch or fixed (scenarios/multihop_study.yaml), the team's or
+    each agent's difference reward."""
     grid = [(x, y) for y in (-0.5, 0.5) for x in np.linspace(-0.75, 0.75, n // 2)]
     check_task(
         SpreadConfig(
@@ -68,6 +70,7 @@ def test_the_many_agent_spread_settings_conform(n: int, fixed: bool) -> None:
             coordination=False,
             observation=("landmarks", "others"),
             landmark_positions=tuple(np.ravel(grid).tolist()) if fixed else (),
+            reward=reward,
         )
     )
 
@@ -147,6 +150,11 @@ class _TerminalMidEpisodeTask(SpreadTask):
         return res._replace(terminated=not res.done)
 
 
+class _UnscoredTask(SpreadTask):
+    def step(self, actions):  # type: ignore[no-untyped-def]
+        return super().step(actions)._replace(score=float("nan"))
+
+
 class _StrictTask(SpreadTask):
     def step(self, actions):  # type: ignore[no-untyped-def]
         if any(np.abs(a).max() > 1.0 for a in actions):
@@ -162,6 +170,7 @@ class _StrictTask(SpreadTask):
         (_GlobalRandomTask, "different trajectories"),
         (_StrictTask, "out of range"),
         (_TerminalMidEpisodeTask, "terminated is True but done is False"),
+        (_UnscoredTask, "score must be None or a finite number"),
     ],
 )
 def test_broken_tasks_are_caught(task: type[SpreadTask], message: str) -> None:

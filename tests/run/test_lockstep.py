@@ -373,3 +373,49 @@ def test_a_4_agent_line_with_flooding_trains_and_3_hop_copies_are_the_networks_a
             assert h[0, origin] == (refs[k] if k >= 0 else -1), (n, origin)
         ages[origin] = np.mean([n - h[0, origin] for n, h in enumerate(held) if h[0, origin] >= 0])
     assert ages[3] > ages[1] + 1  # each hop adds its own wait for the channel
+
+
+def test_difference_rewards_train_each_agent_and_runs_report_the_team_reward() -> None:
+    """The random learner's actions ignore rewards, so a run with difference rewards plays
+    the global run's game: the same epoch and evaluation rewards (the team's), while each
+    agent's own column is its difference reward, no more than the team's."""
+    task = {"kind": "spread", "n_agents": 3, "n_landmarks": 3, "horizon": 25, "coordination": False}
+    rows = {}
+    for reward in ("global", "difference"):
+        sc = scenario(
+            {"kind": "ideal"},
+            kind="random",
+            steps=100,
+            network={"topology": {"kind": "full", "n_agents": 3}, "channel": {"kind": "ideal"}},
+            task={**task, "reward": reward},
+            learner={"kind": "random"},
+        )
+        ls = Lockstep(sc)
+        ls.run(progress=False)
+        rows[reward] = pd.DataFrame(ls.epoch_rows)
+    glob, diff = rows["global"], rows["difference"]
+    pd.testing.assert_series_equal(glob["reward"], diff["reward"])
+    pd.testing.assert_series_equal(glob["eval_reward"], diff["eval_reward"])
+    assert glob["eval_reward"].notna().sum() == 2
+    for i in range(3):
+        pd.testing.assert_series_equal(glob[f"reward_{i}"], glob["reward"], check_names=False)
+        assert (diff[f"reward_{i}"] < diff["reward"]).all()
+    assert (diff[[f"reward_{i}" for i in range(3)]] > 0).any(axis=None)
+
+
+def test_3dpg_trains_on_difference_rewards() -> None:
+    """Each agent's critic learns from its own difference reward (a short run: finite losses
+    and a moving policy)."""
+    sc = scenario(
+        {"kind": "bernoulli", "p": 0.5, "bits_per_slot": 15000},
+        steps=100,
+        task={"kind": "spread", "n_agents": 2, "n_landmarks": 3, "reward": "difference"},
+    )
+    ls = Lockstep(sc)
+    before = ls.learners.policy_params(0).copy()
+    ls.run(progress=False)
+    frame = pd.DataFrame(ls.epoch_rows)
+    losses = frame[["losses_critic_0", "losses_critic_1"]].to_numpy()
+    assert np.isfinite(losses[-1]).all() and (losses[-1] > 0).all()
+    assert not np.array_equal(before, ls.learners.policy_params(0))
+    assert (frame["reward_0"] < frame["reward"]).all()

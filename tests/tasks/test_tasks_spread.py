@@ -281,3 +281,67 @@ def test_fixed_landmarks_stay_put_and_agents_still_draw_from_the_rng() -> None:
     obs = fixed.reset(np.random.default_rng(4))
     expected = (np.reshape(pos, (3, 2))[None] - fixed.agents[:, None]).reshape(2, -1)
     np.testing.assert_allclose(np.stack(obs), expected, rtol=1e-6)
+
+
+# --------------------------------------------------------------------- difference rewards
+def test_difference_rewards_take_away_the_team_reward_without_each_agent() -> None:
+    """Agent 0 sits on landmark 0, agent 1 on landmark 1, agent 2 covers nothing."""
+    task = make(n_agents=3, n_landmarks=2, coordination=False, reward="difference")
+    task.set_state([[0.0, 0.0], [0.6, 0.0], [0.0, -0.8]], [[0.0, 0.0], [0.6, 0.0]])
+    res = task.step([np.zeros(2)] * 3)
+    team = math.exp(-(0.0 + 0.0) / 2)
+    # without agent 0, landmark 0's closest is agent 1 (0.6); agent 2 is 0.8 away
+    without_0 = math.exp(-(0.6 + 0.0) / 2)
+    # without agent 1, landmark 1's closest is agent 0 (0.6); agent 2 is 1.0 away
+    without_1 = math.exp(-(0.0 + 0.6) / 2)
+    np.testing.assert_allclose(res.rewards, [team - without_0, team - without_1, 0.0], atol=1e-12)
+    assert res.score == pytest.approx(team)
+
+
+def test_difference_rewards_include_the_heading_term_without_each_agent() -> None:
+    task = make(n_agents=3, n_landmarks=1, coordination=True, reward="difference")
+    task.set_state([[0.0, 0.0], [0.5, 0.0], [0.9, 0.9]], [[0.2, 0.0]], headings=[0, math.pi, 0])
+    res = task.step([np.zeros(2)] * 3)  # no move: the headings stay as set
+    angle_all = (math.pi + 0.0 + math.pi) / 3
+    team = math.exp(-0.2) * math.exp(-angle_all)
+    without = [
+        math.exp(-0.3) * math.exp(-math.pi),  # agents 1, 2: opposite headings
+        math.exp(-0.2) * math.exp(-0.0),  # agents 0, 2: the same heading
+        math.exp(-0.2) * math.exp(-math.pi),  # agents 0, 1
+    ]
+    np.testing.assert_allclose(res.rewards, team - np.array(without), atol=1e-12)
+    assert res.score == pytest.approx(team)
+
+
+def test_difference_and_global_rewards_play_the_same_game() -> None:
+    """Same draws and actions: the same states and the same score, step by step; what the
+    others add without agent i does not depend on agent i's own move."""
+    kw = {"n_agents": 4, "n_landmarks": 4, "coordination": False, "observation": PAPER_TEXT_LAYOUT}
+    glob, diff = make(5, **kw), make(5, **kw, reward="difference")
+    rng = np.random.default_rng(1)
+    for _ in range(25):
+        actions = [rng.uniform(-1, 1, 2) for _ in range(4)]
+        g, d = glob.step(actions), diff.step(actions)
+        for x, y in zip(g.next_states, d.next_states, strict=True):
+            np.testing.assert_array_equal(x, y)
+        assert g.score is None and d.score == g.rewards[0]
+        assert np.all(d.rewards >= 0) and np.all(d.rewards <= d.score)
+    lone = make(2, **kw, reward="difference")
+    before = lone.step([np.zeros(2)] * 4)
+    moved = lone.agents
+    moved[0] = lone.landmarks[0]
+    lone.set_state(moved, lone.landmarks)
+    after = lone.step([np.zeros(2)] * 4)
+    np.testing.assert_allclose(
+        (after.score - after.rewards)[0], (before.score - before.rewards)[0], atol=1e-12
+    )
+    assert after.score > before.score and after.rewards[0] > before.rewards[0]
+
+
+def test_difference_rewards_need_a_team() -> None:
+    from channels.fields import FieldError
+
+    with pytest.raises(FieldError, match="reward"):
+        SpreadConfig(n_agents=1, reward="difference")
+    with pytest.raises(FieldError, match="reward"):
+        SpreadConfig(reward="shaped")
