@@ -14,7 +14,8 @@ and this module measures:
   for one fixed direction) and their mean direction in degrees;
 - the critic's view: ``q`` = mean Q_i(s, mu(s)) at the first step of an episode beside
   ``mc_return``, the discounted return the policy really collects from there (the 25
-  steps, then the last reward held, as the critic bootstraps through the horizon);
+  steps, then the last reward held, as the critic bootstraps through the horizon; of each
+  agent's own reward, what its critic learns: the team's, or its difference reward);
   ``q_slow`` and ``mc_slow`` the same for a first action shrunk to length ``SLOW`` in
   the policy's own directions (then the policy), which keeps the headings aligned while
   hardly moving; and ``q_radial``: the critic's derivative along a_i / |a_i| (negative:
@@ -157,11 +158,12 @@ def _reach_actions(
 
 
 def _returns_from(r: np.ndarray, t: int, gamma: float) -> np.ndarray:
-    """Discounted return of each episode (row of ``r``) from step ``t``, the last reward
-    held after the horizon (as the critic bootstraps through it)."""
+    """Discounted return of each episode (``r``: [episodes, horizon], or [episodes,
+    horizon, agents] for each agent's own) from step ``t``, the last reward held after the
+    horizon (as the critic bootstraps through it)."""
     rest = r[:, t:]
     disc = gamma ** np.arange(rest.shape[1])
-    return rest @ disc + gamma ** rest.shape[1] * r[:, -1] / (1 - gamma)
+    return np.moveaxis(rest, 1, -1) @ disc + gamma ** rest.shape[1] * r[:, -1] / (1 - gamma)
 
 
 def _q_and_grad(ln: Any, i: int, s: np.ndarray, a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -198,8 +200,9 @@ def diagnose_run(run: Any, episodes: int = 100, learners: Any = None) -> dict[st
         )
     task = sc.task.build()
     rng, gamma, horizon = baseline_rng(0), ln.discount(), task.spec.horizon
-    rewards, cover, angles, acts, states, slow_r, slow_a = [], [], [], [], [], [], []
-    end_dist, reach_r, reach_a = [], [], []
+    rewards, cover, angles, acts, states, slow_a = [], [], [], [], [], []
+    end_dist, reach_a = [], []
+    own, own_slow, own_reach = [], [], []  # each agent's own reward, what its critic learns
     starts, ends, sites, split_flown, least_flown = [], [], [], [], []
     reach_at = max(0, horizon - REACH_BEFORE_END)
     for _ in range(episodes):
@@ -212,6 +215,7 @@ def diagnose_run(run: Any, episodes: int = 100, learners: Any = None) -> dict[st
             acts.append(np.concatenate(a))
             res = task.step(a)
             rewards.append(step_score(res))
+            own.append(res.rewards)
             cover.append(
                 math.exp(-coverage_distance(task.agents, task.landmarks) / sc.task.coverage_scale)
             )
@@ -228,7 +232,7 @@ def diagnose_run(run: Any, episodes: int = 100, learners: Any = None) -> dict[st
                 a = [x * np.float32(SLOW / max(float(np.linalg.norm(x)), 1e-12)) for x in a]
                 slow_a.append(np.concatenate(a))
             res = task.step(a)
-            slow_r.append(step_score(res))
+            own_slow.append(res.rewards)
             st = res.next_states
         rng.bit_generator.state = start  # the end split, flown straight from the start
         task.reset(rng)
@@ -247,16 +251,18 @@ def diagnose_run(run: Any, episodes: int = 100, learners: Any = None) -> dict[st
                 a = _reach_actions(task, a, sc.task.max_displacement)
                 reach_a.append(np.concatenate(a))
             res = task.step(a)
-            reach_r.append(step_score(res))
+            own_reach.append(res.rewards)
             st = res.next_states
     r = np.asarray(rewards).reshape(episodes, horizon)
-    r_slow = np.asarray(slow_r).reshape(episodes, horizon)
-    r_reach = np.asarray(reach_r).reshape(episodes, horizon)
+    shape = (episodes, horizon, -1)
+    own_r, slow_own_r, reach_own_r = (
+        np.asarray(x).reshape(shape) for x in (own, own_slow, own_reach)
+    )
     s, a = np.asarray(states, np.float32), np.asarray(acts, np.float64)
     d = ln.n_agents
     per_agent = a.reshape(len(a), d, -1)[:, :, :2].reshape(-1, 2)
     dirs = np.arctan2(per_agent[:, 1], per_agent[:, 0])
-    mc, mc_slow = _returns_from(r, 0, gamma), _returns_from(r_slow, 0, gamma)
+    mc, mc_slow = _returns_from(own_r, 0, gamma), _returns_from(slow_own_r, 0, gamma)
     first = np.arange(episodes) * horizon
     late = first + reach_at  # the same states in both replays: everything before is the policy
     q0, q_slow, reach_gain, radial = [], [], [], []
@@ -289,7 +295,9 @@ def diagnose_run(run: Any, episodes: int = 100, learners: Any = None) -> dict[st
         "end_distance": float(np.mean(end_dist)),
         "reach_q_gain": float(np.mean(reach_gain)),
         "reach_mc_gain": float(
-            (_returns_from(r_reach, reach_at, gamma) - _returns_from(r, reach_at, gamma)).mean()
+            (
+                _returns_from(reach_own_r, reach_at, gamma) - _returns_from(own_r, reach_at, gamma)
+            ).mean()
         ),
         **assignment_measures(starts, ends, sites),
         "end_split_flown": float(np.mean(split_flown)),

@@ -17,6 +17,10 @@ def test_returns_from_a_step_hold_the_last_reward_after_the_horizon() -> None:
     assert _returns_from(r, 1, gamma) == pytest.approx([2 + 1.5 + 1.5, 0 + 0.5 + 0.5])
     # from step 0 over a constant reward c the return is c / (1 - gamma)
     assert _returns_from(np.full((1, 4), 2.0), 0, 0.9) == pytest.approx([20.0])
+    # per agent ([episodes, horizon, agents]): each agent's column on its own
+    both = np.stack([r, 2 * r], axis=2)
+    np.testing.assert_allclose(_returns_from(both, 1, gamma)[:, 0], _returns_from(r, 1, gamma))
+    np.testing.assert_allclose(_returns_from(both, 1, gamma)[:, 1], 2 * _returns_from(r, 1, gamma))
 
 
 def test_reach_actions_land_on_the_nearest_landmark_or_head_for_it() -> None:

@@ -431,3 +431,30 @@ def test_diagnose_flies_each_start_s_least_distance_split(tmp_path: Path) -> Non
         by_hand.append(fly_split(task, split, sc.task.max_displacement).mean())
     assert splits == {(0, 1), (1, 0)}  # both splits occur, so a fixed one would not match
     assert row["least_split_flown"] == pytest.approx(np.mean(by_hand), abs=1e-12)
+
+
+def test_diagnose_reads_difference_rewards_against_each_agents_own_return(tmp_path: Path) -> None:
+    """With difference rewards each critic learns its agent's own reward: ``mc_return`` is
+    the mean over agents of their own discounted returns, ``reward`` the team's."""
+    from cosim.evaluation import baseline_rng
+    from cosim.results import load_run
+
+    task_cfg = {"kind": "spread", "n_agents": 2, "n_landmarks": 2, "reward": "difference"}
+    two = {"steps": 150, "network": {"topology": {"kind": "full", "n_agents": 2}}}
+    sc, row = _diagnosed_3dpg_run(tmp_path / "run", {**two, "task": task_cfg}, [16, 8], 3)
+    ln, task, rng = load_run(tmp_path / "run").learners(), sc.task.build(), baseline_rng(0)
+    own, team = [], []
+    for _ in range(3):
+        st = task.reset(rng)
+        for _t in range(task.spec.horizon):
+            res = task.step(ln.act(st, explore=False))
+            own.append(res.rewards)
+            team.append(res.score)
+            st = res.next_states
+    gamma, h = ln.discount(), task.spec.horizon
+    own_r = np.asarray(own).reshape(3, h, 2)
+    disc = gamma ** np.arange(h)
+    by_hand = (np.einsum("eha,h->ea", own_r, disc) + gamma**h * own_r[:, -1] / (1 - gamma)).mean()
+    assert row["mc_return"] == pytest.approx(by_hand, rel=1e-9)
+    assert row["reward"] == pytest.approx(np.mean(team), abs=1e-12)
+    assert row["reward"] > own_r.mean()  # a difference reward is below the team's
