@@ -23,9 +23,11 @@ from .replay import BatchedReplay
 
 __all__ = ["Learners", "derive_seed"]
 
-STATE_FORMAT = 2
-"""2: replay rows carry the bootstrap column; states of format 1 (rows without it) load
-with every stored tuple non-terminal, which is what format 1 assumed."""
+STATE_FORMAT = 3
+"""3: the replay keeps each distinct row once (:meth:`BatchedReplay.state_dict`); states of
+format 2 (the full ``data`` stack) load as they are. 2: replay rows carry the bootstrap
+column; states of format 1 (rows without it) load with every stored tuple non-terminal,
+which is what format 1 assumed."""
 
 
 def derive_seed(seed: int, stream: int) -> int:
@@ -96,7 +98,10 @@ class Learners(abc.ABC):
         self.act_offsets = tuple(int(x) for x in np.cumsum((0, *act[:-1])))
         self.max_obs, self.max_act = max(obs), max(act)
         d = len(obs)
-        self.replay = BatchedReplay(d, cfg.replay_capacity, self.row_width, self.device)
+        reward_column = self.state_dim + self.action_dim  # the one a receiver's rows own
+        self.replay = BatchedReplay(
+            d, cfg.replay_capacity, self.row_width, self.device, own_columns=(reward_column,)
+        )
         # CPU generators whatever the device: sampling indices and noise are a few hundred
         # numbers per step, cheaper on the host, and their streams stay device-independent.
         self.gen_sample = torch.Generator().manual_seed(derive_seed(seed, 1))
@@ -209,7 +214,7 @@ class Learners(abc.ABC):
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore a :meth:`state_dict` of a learner built with the same config and sizes."""
         fmt = state.get("format")
-        if fmt not in (1, STATE_FORMAT):
+        if fmt not in (1, 2, STATE_FORMAT):
             raise ValueError(f"format: expected {STATE_FORMAT}, got {fmt!r}")
         if state.get("kind") != self.CONFIG.KIND:
             raise ValueError(f"kind: expected {self.CONFIG.KIND!r}, got {state.get('kind')!r}")

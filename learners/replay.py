@@ -5,17 +5,22 @@ of them live in one tensor so that a training step gathers every agent's minibat
 indexing operation. A row is the learner's ``[s | a | r | s_next | bootstrap]`` (bootstrap:
 0.0 after a terminal step, else 1.0) and a trailing always-zero column, which is what padded
 inputs (agents with fewer observations than the widest one) gather from.
+
+A global tuple reaches most agents, so their replays hold mostly the same rows (all but
+the receiver's own reward). A state dict keeps each distinct row once, with every agent's
+index into them and its own columns: at D = 8 about a sixth of the full stack.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 import torch
 from torch import Tensor
 
-__all__ = ["BatchedReplay"]
+__all__ = ["BatchedReplay", "distinct_rows"]
 
 
 def _first_distinct(draws: np.ndarray, batch: int) -> tuple[np.ndarray, np.ndarray]:
@@ -36,13 +41,62 @@ def _first_distinct(draws: np.ndarray, batch: int) -> tuple[np.ndarray, np.ndarr
     return np.take_along_axis(draws, keep, axis=1), first.sum(axis=1)
 
 
+HASHED_WORDS = 64
+"""Words of a row the hash reads, spread over the whole row (every state, action and next
+state of a global tuple): tuples of different steps differ in nearly all of them, and
+rows with equal hashes are compared in full anyway."""
+
+
+def _row_hash(words: np.ndarray) -> np.ndarray:
+    """FNV-1a over up to ``HASHED_WORDS`` of each row's 32-bit words [N, K] -> [N] uint64."""
+    step = max(1, -(-words.shape[1] // HASHED_WORDS))
+    h = np.full(len(words), 0xCBF29CE484222325, np.uint64)
+    for j in range(0, words.shape[1], step):
+        h ^= words[:, j].astype(np.uint64)
+        h *= np.uint64(0x100000001B3)
+    return h
+
+
+def distinct_rows(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The distinct rows of a 2-D array, bit for bit, and each row's index among them
+    (``distinct[index] == rows``): rows are grouped by a hash and checked word by word, with
+    an exact sort of the rows' bytes where two different rows share a hash."""
+    rows = np.ascontiguousarray(rows)
+    if len(rows) == 0:
+        return rows.copy(), np.zeros(0, np.int64)
+    words = rows.view(np.uint8).reshape(len(rows), rows.shape[1] * rows.dtype.itemsize)
+    pad = -words.shape[1] % 4
+    if pad:
+        words = np.concatenate([words, np.zeros((len(rows), pad), np.uint8)], axis=1)
+    words = np.ascontiguousarray(words).view(np.uint32)
+    _, first, index = np.unique(_row_hash(words), return_index=True, return_inverse=True)
+    if all(
+        np.array_equal(words[k : k + 4096], words[first[index[k : k + 4096]]])
+        for k in range(0, len(words), 4096)
+    ):
+        return rows[first], index.astype(np.int64)
+    as_bytes = rows.view(np.dtype((np.void, rows.dtype.itemsize * rows.shape[1]))).ravel()
+    _, first, index = np.unique(as_bytes, return_index=True, return_inverse=True)
+    return rows[first], index.astype(np.int64)
+
+
 class BatchedReplay:
-    """Ring buffers for ``n_agents`` agents, ``capacity`` rows of ``width`` numbers each."""
+    """Ring buffers for ``n_agents`` agents, ``capacity`` rows of ``width`` numbers each;
+    ``own_columns`` are those that differ between agents holding the same tuple (the
+    receiver's reward), kept per agent in a state dict."""
 
     def __init__(
-        self, n_agents: int, capacity: int, width: int, device: torch.device | str = "cpu"
+        self,
+        n_agents: int,
+        capacity: int,
+        width: int,
+        device: torch.device | str = "cpu",
+        own_columns: Sequence[int] = (),
     ) -> None:
+        if any(not 0 <= c < width for c in own_columns):
+            raise ValueError(f"own_columns: must lie in [0, {width}), got {list(own_columns)}")
         self.n_agents, self.capacity, self.width = n_agents, capacity, width
+        self.own_columns = sorted(set(own_columns))
         self.data = torch.zeros(n_agents, capacity, width + 1, device=device)
         self.pos = [0] * n_agents  # next write position
         self.size = [0] * n_agents
@@ -114,20 +168,55 @@ class BatchedReplay:
         return self.data[self._agents, torch.from_numpy(idx).to(self.data.device)]
 
     def state_dict(self) -> dict[str, Any]:
+        """The filled rows, each distinct one once (``rows``, own columns zeroed), every
+        filled row's index into them in agent order (``index``) and its own columns
+        (``own``)."""
+        data = self.data.cpu().numpy()
+        filled = np.concatenate([data[i, :n, : self.width] for i, n in enumerate(self.size)])
+        own = np.ascontiguousarray(filled[:, self.own_columns])
+        filled[:, self.own_columns] = 0.0
+        rows, index = distinct_rows(filled)
         return {
-            "data": self.data.clone(),
+            "rows": torch.from_numpy(rows),
+            "index": torch.from_numpy(index),
+            "own": torch.from_numpy(own),
             "pos": list(self.pos),
             "size": list(self.size),
             "added": list(self.added),
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        data = state["data"]
-        if tuple(data.shape) != tuple(self.data.shape):
-            raise ValueError(
-                f"data: expected shape {tuple(self.data.shape)}, got {tuple(data.shape)}"
-            )
-        self.data.copy_(data)
+        """Restore :meth:`state_dict`, or the full ``data`` stack earlier versions kept."""
+        size = [int(s) for s in state["size"]]
+        if len(size) != self.n_agents or not all(0 <= n <= self.capacity for n in size):
+            raise ValueError(f"size: expected {self.n_agents} sizes in [0, {self.capacity}]")
+        if "data" in state:
+            data = state["data"]
+            if tuple(data.shape) != tuple(self.data.shape):
+                raise ValueError(
+                    f"data: expected shape {tuple(self.data.shape)}, got {tuple(data.shape)}"
+                )
+            self.data.copy_(data)
+        else:
+            self.data.copy_(self._unpack(state, size))
         self.pos = [int(p) for p in state["pos"]]
-        self.size = [int(s) for s in state["size"]]
+        self.size = size
         self.added = [int(a) for a in state["added"]]
+
+    def _unpack(self, state: dict[str, Any], size: list[int]) -> Tensor:
+        rows, index, own = (np.asarray(state[k]) for k in ("rows", "index", "own"))
+        n = sum(size)
+        if rows.ndim != 2 or rows.shape[1] != self.width:
+            raise ValueError(f"rows: expected {self.width} columns, got {rows.shape}")
+        if index.shape != (n,) or own.shape != (n, len(self.own_columns)):
+            raise ValueError(f"index: expected {n} filled rows, got {index.shape} / {own.shape}")
+        if n and not 0 <= index.min() <= index.max() < len(rows):
+            raise ValueError(f"index: must lie in [0, {len(rows)})")
+        filled = rows[index]
+        filled[:, self.own_columns] = own
+        data = torch.zeros_like(self.data, device="cpu")
+        start = 0
+        for i, k in enumerate(size):
+            data[i, :k, : self.width] = torch.from_numpy(filled[start : start + k])
+            start += k
+        return data

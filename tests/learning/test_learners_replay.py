@@ -83,3 +83,68 @@ def test_first_distinct_is_order_of_appearance(rows: list[list[int]], batch: int
         assert n_distinct[r] == len(seen)
         if len(seen) >= batch:
             assert first[r].tolist() == seen[:batch]
+
+
+# --------------------------------------------------------------------- compact state
+def _shared_rows(rng: np.random.Generator, n: int, width: int) -> torch.Tensor:
+    rows = torch.from_numpy(rng.standard_normal((n, width)).astype(np.float32))
+    rows[0, 0], rows[1, 0] = -0.0, float("nan")  # bits, not values, make a row distinct
+    return rows
+
+
+def test_a_state_keeps_each_shared_row_once_and_restores_the_stack_bit_for_bit() -> None:
+    rng = np.random.default_rng(0)
+    tuples = _shared_rows(rng, 30, 5)
+    rb = BatchedReplay(3, 20, 5, own_columns=(2,))
+    for agent, picks in enumerate([range(0, 30), range(5, 25), range(10, 20)]):
+        rows = tuples[list(picks)].clone()
+        rows[:, 2] = 10.0 * agent  # the receiver's own reward
+        rb.add(agent, rows)  # agent 0 wraps its ring
+    state = rb.state_dict()
+    # agent 0 keeps tuples 10..29, agent 1 5..24, agent 2 10..19: 25 distinct ones
+    assert state["rows"].shape == (25, 5) and state["index"].shape == (50,)
+    assert state["own"][:, 0].tolist() == [0.0] * 20 + [10.0] * 20 + [20.0] * 10
+    back = BatchedReplay(3, 20, 5, own_columns=(2,))
+    back.load_state_dict(state)
+    assert rb.data.numpy().tobytes() == back.data.numpy().tobytes()
+    assert (back.pos, back.size, back.added) == (rb.pos, rb.size, rb.added)
+    # the full stack earlier versions kept still loads
+    old = BatchedReplay(3, 20, 5, own_columns=(2,))
+    old.load_state_dict({"data": rb.data.clone(), "pos": rb.pos, "size": rb.size, "added": [0] * 3})
+    assert torch.equal(old.data, rb.data)
+
+
+def test_a_state_of_other_sizes_is_refused() -> None:
+    rb = BatchedReplay(2, 8, 4, own_columns=(1,))
+    rb.add(0, _rows(0, 3, 4))
+    state = rb.state_dict()
+    with pytest.raises(ValueError, match=r"^rows: "):
+        BatchedReplay(2, 8, 5, own_columns=(1,)).load_state_dict(state)
+    with pytest.raises(ValueError, match=r"^size: "):
+        BatchedReplay(2, 2, 4, own_columns=(1,)).load_state_dict(state)
+    with pytest.raises(ValueError, match=r"^index: "):
+        BatchedReplay(2, 8, 4, own_columns=(1,)).load_state_dict({**state, "size": [2, 0]})
+    with pytest.raises(ValueError, match=r"^own_columns: "):
+        BatchedReplay(2, 8, 4, own_columns=(4,))
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.lists(st.lists(st.sampled_from([0.0, -0.0, 1.0, float("nan")]), min_size=3, max_size=3)),
+    st.booleans(),
+)
+def test_distinct_rows_are_exact_even_when_hashes_collide(
+    rows: list[list[float]], collide: bool
+) -> None:
+    import learners.replay as replay
+
+    arr = np.array(rows, np.float32).reshape(-1, 3)
+    real = replay._row_hash
+    if collide:  # every row the same hash: the byte-exact sort has to sort it out
+        replay._row_hash = lambda words: np.zeros(len(words), np.uint64)
+    try:
+        distinct, index = replay.distinct_rows(arr)
+    finally:
+        replay._row_hash = real
+    assert distinct[index].tobytes() == arr.tobytes()
+    assert len({r.tobytes() for r in arr}) == len(distinct)

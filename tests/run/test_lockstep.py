@@ -16,6 +16,7 @@ from cosim.checkpoints import read_npz, read_torch
 from cosim.configload import ConfigError
 from cosim.lockstep import Lockstep, run_learning
 from cosim.scenario import scenario_from_dict
+from learners.replay import BatchedReplay
 
 SMALL_LEARNER = {
     "critic": {"hidden": [32, 16]},
@@ -181,9 +182,14 @@ def test_resume_from_a_checkpoint_of_an_earlier_version(tmp_path: Path) -> None:
     blob["tensors"].pop("store/terminal")
     state = blob["learners"]
     state["format"] = 1
-    data = state["replay"]["data"]
-    col = data.shape[-1] - 2
-    state["replay"]["data"] = torch.cat([data[..., :col], data[..., col + 1 :]], -1).clone()
+    width = 2 * 12 + 4 + 2  # [s | a | r | s_next | bootstrap], 2 agents of 6 numbers
+    replay = BatchedReplay(2, SMALL_LEARNER["replay_capacity"], width, own_columns=(16,))
+    replay.load_state_dict(state["replay"])  # today's compact rows, as the full stack
+    data, col = replay.data, width - 1
+    state["replay"] = {
+        **{k: state["replay"][k] for k in ("pos", "size", "added")},
+        "data": torch.cat([data[..., :col], data[..., col + 1 :]], -1).clone(),
+    }
     blob["meta"] = json.dumps(meta)
     torch.save(blob, ckpt)
     run_learning(sc, cut, resume=True, progress=False)
@@ -265,7 +271,8 @@ def test_resume_after_kill_equals_uninterrupted(tmp_path: Path) -> None:
     )
     for key in ("actors", "critics"):
         assert torch.equal(full[key], cut[key])
-    assert torch.equal(full["replay"]["data"], cut["replay"]["data"])
+    for key in ("rows", "index", "own"):
+        assert torch.equal(full["replay"][key], cut["replay"][key])
     with pytest.raises(ConfigError, match="holds a finished run"):
         run_learning(sc, tmp_path / "cut", resume=True, progress=False)
 
