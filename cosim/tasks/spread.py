@@ -44,6 +44,10 @@ Observation layout (`observation`, components concatenated in the order given):
 - "others": p_j - p_i for every other agent j, in agent order (2 * (n_agents - 1))
 - "position": own absolute position p_i (2)
 - "heading": own heading as (cos, sin) (2)
+- "distances": for every landmark k, |l_k - p_i| and the distance of the closest other
+  agent to it, min_{j != i} |l_k - p_j| (2 * n_landmarks; needs n_agents >= 2): what
+  "landmarks" and "others" give, in the form that says at once which landmarks agent i is
+  the closest to, and by how much
 
 The default, ("landmarks",), gives 6 numbers for 3 landmarks. The authors' code uses 6 numbers
 per local observation; with the paper's 64-8 GELU actor and 2 actions that is
@@ -76,7 +80,7 @@ __all__ = [
     "spread_reward",
 ]
 
-OBS_COMPONENTS = ("landmarks", "others", "position", "heading")
+OBS_COMPONENTS = ("landmarks", "others", "position", "heading", "distances")
 AUTHORS_LAYOUT = ("landmarks",)
 """6 numbers for 3 landmarks: the size of the authors' code (986-parameter actor)."""
 PAPER_TEXT_LAYOUT = ("landmarks", "others")
@@ -140,6 +144,8 @@ class SpreadConfig(TaskConfig):
             raise FieldError("observation", f"repeated component in {self.observation}")
         if self.obs_dim() < 1:
             raise FieldError("observation", f"{self.observation} is empty for one agent")
+        if "distances" in self.observation and self.n_agents < 2:
+            raise FieldError("observation", "distances needs n_agents >= 2 (no other agent)")
         if self.reward == "difference" and self.n_agents < 2:
             raise FieldError("reward", "difference needs n_agents >= 2 (one agent has no team)")
         given = len(self.landmark_positions)
@@ -162,6 +168,7 @@ class SpreadConfig(TaskConfig):
             "others": 2 * (self.n_agents - 1),
             "position": 2,
             "heading": 2,
+            "distances": 2 * self.n_landmarks,
         }
 
     def obs_dim(self) -> int:
@@ -368,6 +375,11 @@ class SpreadTask:
                 parts.append(rel[keep].reshape(n, -1))
             elif comp == "position":
                 parts.append(p)
+            elif comp == "distances":
+                dist = agent_landmark_distances(p, self._landmarks)  # [D, L]
+                others = np.where(np.eye(n, dtype=bool)[:, :, None], np.inf, dist[None, :, :])
+                closest_other = others.min(axis=1)  # [i, k]: min over j != i of dist[j, k]
+                parts.append(np.stack([dist, closest_other], axis=2).reshape(n, -1))
             else:  # "heading"
                 parts.append(self._headings)
         obs = np.concatenate(parts, axis=1).astype(np.float32)
