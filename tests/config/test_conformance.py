@@ -57,18 +57,27 @@ def test_every_task_kind_conforms(kind: str) -> None:
 
 @pytest.mark.parametrize("n", [4, 8])
 @pytest.mark.parametrize("fixed", [False, True])
-@pytest.mark.parametrize("reward", ["global", "difference"])
-def test_the_many_agent_spread_settings_conform(n: int, fixed: bool, reward: str) -> None:
+@pytest.mark.parametrize(
+    ("reward", "observation"),
+    [
+        ("global", ("landmarks", "others")),
+        ("difference", ("landmarks", "others")),
+        ("global", ("landmarks", "distances")),
+    ],
+)
+def test_the_many_agent_spread_settings_conform(
+    n: int, fixed: bool, reward: str, observation: tuple[str, ...]
+) -> None:
     """The settings of the many-agent studies: as many landmarks as agents, coverage, the
     landmarks redrawn every epoch or fixed (scenarios/multihop_study.yaml), the team's or
-    each agent's difference reward."""
+    each agent's difference reward, relative positions or distances."""
     grid = [(x, y) for y in (-0.5, 0.5) for x in np.linspace(-0.75, 0.75, n // 2)]
     check_task(
         SpreadConfig(
             n_agents=n,
             n_landmarks=n,
             coordination=False,
-            observation=("landmarks", "others"),
+            observation=observation,
             landmark_positions=tuple(np.ravel(grid).tolist()) if fixed else (),
             reward=reward,
         )

@@ -345,3 +345,31 @@ def test_difference_rewards_need_a_team() -> None:
         SpreadConfig(n_agents=1, reward="difference")
     with pytest.raises(FieldError, match="reward"):
         SpreadConfig(reward="shaped")
+
+
+def test_distances_give_own_and_the_closest_other_agents_distance_per_landmark() -> None:
+    task = make(n_agents=3, n_landmarks=2, coordination=False, observation=("distances",))
+    obs = task.set_state([[0.0, 0.0], [0.5, 0.0], [0.0, -0.8]], [[0.0, 0.0], [0.6, 0.0]])
+    # per landmark: (own distance, closest other agent's distance)
+    np.testing.assert_allclose(obs[0], [0.0, 0.5, 0.6, 0.1], atol=1e-7)
+    np.testing.assert_allclose(obs[1], [0.5, 0.0, 0.1, 0.6], atol=1e-7)
+    np.testing.assert_allclose(obs[2], [0.8, 0.0, 1.0, 0.1], atol=1e-7)
+    cfg = SpreadConfig(n_agents=3, n_landmarks=2, observation=("landmarks", "distances"))
+    assert cfg.obs_dim() == 8 and cfg.column_of("distances") == 4
+
+
+def test_distances_agree_with_the_relative_positions_they_are_made_of() -> None:
+    kw = {"n_agents": 5, "n_landmarks": 4, "coordination": False}
+    task = make(3, **kw, observation=("landmarks", "others", "distances"))
+    obs = task.step([np.full(2, 0.3)] * 5).next_states
+    for i, o in enumerate(obs):
+        to_landmarks, others = o[:8].reshape(4, 2), o[8:16].reshape(4, 2)
+        own = np.linalg.norm(to_landmarks, axis=1)
+        # landmark k seen from agent j: (l_k - p_i) - (p_j - p_i)
+        from_others = np.linalg.norm(to_landmarks[None, :, :] - others[:, None, :], axis=2)
+        expected = np.stack([own, from_others.min(axis=0)], axis=1).ravel()
+        np.testing.assert_allclose(o[16:], expected, atol=1e-6, err_msg=f"agent {i}")
+    from channels.fields import FieldError
+
+    with pytest.raises(FieldError, match="observation"):
+        SpreadConfig(n_agents=1, observation=("distances",))
