@@ -40,6 +40,3 @@ sweep:
   configs:
     # a 2 x 2 grid (a ring of 4), flooding at e^-1: up to 2 hops
     - {label: "d4,grid,flooding,lambda=e^-1,gamma=0.7", set: {learner.gamma: 0.7}}
-    # the same, each agent learning from its difference reward (scored by the team's)
-    - label: "d4,grid,flooding,lambda=e^-1,gamma=0.7,difference"
-      set: {learner.gamma: 0.7, task.reward: difference}

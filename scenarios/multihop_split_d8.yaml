@@ -37,6 +37,3 @@ sweep:
   configs:
     # a 2 x 4 grid, flooding at e^-1: up to 4 hops
     - {label: "d8,grid,flooding,lambda=e^-1,gamma=0.7", set: {learner.gamma: 0.7}}
-    # the same, each agent learning from its difference reward (scored by the team's)
-    - label: "d8,grid,flooding,lambda=e^-1,gamma=0.7,difference"
-      set: {learner.gamma: 0.7, task.reward: difference}

@@ -31,6 +31,3 @@ sweep:
   seeds: [0]
   configs:
     - {label: "d8,grid,flooding,lambda=e^-1,gamma=0.7", set: {learner.gamma: 0.7}}
-    # the same, each agent learning from its difference reward (scored by the team's)
-    - label: "d8,grid,flooding,lambda=e^-1,gamma=0.7,difference"
-      set: {learner.gamma: 0.7, task.reward: difference}
