@@ -8,7 +8,7 @@ inputs (agents with fewer observations than the widest one) gather from.
 
 A global tuple reaches most agents, so their replays hold mostly the same rows (all but
 the receiver's own reward). A state dict keeps each distinct row once, with every agent's
-index into them and its own columns: at D = 8 about a sixth of the full stack.
+index into them and its own columns: at D = 8 about a seventh of the full stack.
 """
 
 from __future__ import annotations
