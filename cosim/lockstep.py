@@ -40,7 +40,7 @@ from cosim.netrun import RunResult, seeds, write_run_outputs
 from cosim.outputs import atomic_write_bytes, write_parquet
 from cosim.rundir import RunDir
 from cosim.scenario import Scenario, dump_scenario, same_scenario
-from cosim.tasks.base import step_score
+from cosim.tasks.base import team_rewards
 
 STORE_FIELDS = ("s", "a", "s2", "r", "terminal")
 """The tuple store's arrays, as checkpoints hold them."""
@@ -110,7 +110,7 @@ class EpochStats:
     """Accumulates one epoch's rewards and training metrics."""
 
     rewards: list[np.ndarray] = field(default_factory=list)
-    scores: list[float] = field(default_factory=list)
+    team: list[np.ndarray] = field(default_factory=list)
     metrics: dict[str, list[float]] = field(default_factory=dict)
 
     def add_metrics(self, m: dict[str, float]) -> None:
@@ -239,7 +239,7 @@ class Lockstep:
             bool(getattr(res, "terminated", False)),
         )
         self._stats.rewards.append(np.asarray(res.rewards, np.float64))
-        self._stats.scores.append(step_score(res))
+        self._stats.team.append(team_rewards(res))
         self._states = res.next_states
         self._t_step += 1
         done = bool(res.done) or self._t_step >= self.spec.horizon
@@ -302,7 +302,7 @@ class Lockstep:
             "epoch": epoch,
             "seed": self.sc.seed,
             "step": self.steps_done,
-            "reward": float(np.mean(stats.scores)),
+            "reward": float(np.stack(stats.team).mean()),
         }
         for i in range(rewards.shape[1]):
             row[f"reward_{i}"] = float(rewards[:, i].mean())

@@ -204,7 +204,8 @@ class BatchedReplay:
         self.added = [int(a) for a in state["added"]]
 
     def _unpack(self, state: dict[str, Any], size: list[int]) -> Tensor:
-        rows, index, own = (np.asarray(state[k]) for k in ("rows", "index", "own"))
+        keys = ("rows", "index", "own")
+        rows, index, own = (torch.as_tensor(state[k]).cpu().numpy() for k in keys)
         n = sum(size)
         if rows.ndim != 2 or rows.shape[1] != self.width:
             raise ValueError(f"rows: expected {self.width} columns, got {rows.shape}")

@@ -25,6 +25,7 @@ __all__ = [
     "check_actions",
     "param",
     "step_score",
+    "team_rewards",
 ]
 
 
@@ -78,6 +79,14 @@ def step_score(res: StepResult) -> float:
     """The number a step contributes to reported rewards (see ``StepResult.score``)."""
     score = getattr(res, "score", None)
     return float(np.mean(res.rewards)) if score is None else float(score)
+
+
+def team_rewards(res: StepResult) -> np.ndarray:
+    """What a run's reward columns average for this step, per agent [D] (float64): the
+    rewards, or the score for every agent where the task sets one."""
+    rewards = np.asarray(res.rewards, np.float64)
+    score = getattr(res, "score", None)
+    return rewards if score is None else np.full(rewards.shape, float(score))
 
 
 @runtime_checkable

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+import numbers
 from collections.abc import Callable
 from typing import Any
 
@@ -54,7 +55,8 @@ def _episode(task: Task, rng: np.random.Generator, act_rng: np.random.Generator)
         if rewards.shape != (spec.n_agents,) or not np.all(np.isfinite(rewards)):
             _fail(f"step(): rewards must be {spec.n_agents} finite numbers, got {rewards!r:.80}")
         score = getattr(res, "score", None)
-        if score is not None and not (isinstance(score, float | int) and math.isfinite(score)):
+        real = isinstance(score, numbers.Real) and not isinstance(score, bool)
+        if score is not None and not (real and math.isfinite(score)):
             _fail(f"step(): score must be None or a finite number, got {score!r:.80}")
         if not isinstance(res.done, bool | np.bool_):
             _fail(f"step(): done must be a bool, got {type(res.done).__name__}")

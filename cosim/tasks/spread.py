@@ -15,7 +15,9 @@ Learning rewards (`reward`): "global" (the paper's) gives every agent r. "differ
 agent i its difference reward r - r_{-i}, where r_{-i} is the same formula with agent i left
 out (its position and heading): what the team would earn were agent i absent. Agent i's
 action does not move r_{-i} at the next state, so r_{-i} only takes from agent i's signal
-what the others did; it is zero for an agent that covers no landmark. It is a local reward
+what the others did. With `coordination: false` it is agent i's margin: zero for an agent
+that covers no landmark, never negative; with the heading term an agent facing away from
+the others lowers the team's reward, and its difference reward can be negative. It is a local reward
 structure in the paper's sense (every agent its own r^i, Section 2). Either way the step's
 score (what runs, evaluations and baselines report) is the global r.
 

@@ -164,6 +164,11 @@ class _UnscoredTask(SpreadTask):
         return super().step(actions)._replace(score=float("nan"))
 
 
+class _BoolScoreTask(SpreadTask):
+    def step(self, actions):  # type: ignore[no-untyped-def]
+        return super().step(actions)._replace(score=True)
+
+
 class _StrictTask(SpreadTask):
     def step(self, actions):  # type: ignore[no-untyped-def]
         if any(np.abs(a).max() > 1.0 for a in actions):
@@ -180,11 +185,22 @@ class _StrictTask(SpreadTask):
         (_StrictTask, "out of range"),
         (_TerminalMidEpisodeTask, "terminated is True but done is False"),
         (_UnscoredTask, "score must be None or a finite number"),
+        (_BoolScoreTask, "score must be None or a finite number"),
     ],
 )
 def test_broken_tasks_are_caught(task: type[SpreadTask], message: str) -> None:
     with pytest.raises(AssertionError, match=message):
         check_task(lambda: task(SpreadConfig()))
+
+
+class _Float32ScoreTask(SpreadTask):
+    def step(self, actions):  # type: ignore[no-untyped-def]
+        res = super().step(actions)
+        return res._replace(score=np.float32(res.rewards[0]))
+
+
+def test_a_numpy_score_conforms() -> None:
+    check_task(lambda: _Float32ScoreTask(SpreadConfig()))
 
 
 # --------------------------------------------------------------------- broken learners

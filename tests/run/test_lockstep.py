@@ -426,3 +426,20 @@ def test_3dpg_trains_on_difference_rewards() -> None:
     assert np.isfinite(losses[-1]).all() and (losses[-1] > 0).all()
     assert not np.array_equal(before, ls.learners.policy_params(0))
     assert (frame["reward_0"] < frame["reward"]).all()
+
+
+def test_the_epoch_reward_of_a_team_reward_run_is_the_mean_over_steps_and_agents() -> None:
+    """Bit for bit the mean of the epoch's [steps, agents] rewards, as it always was."""
+    ls = Lockstep(scenario({"kind": "ideal"}, kind="random", steps=75, learner={"kind": "random"}))
+    seen: list[np.ndarray] = []
+    real = ls.task.step
+
+    def step(actions):  # type: ignore[no-untyped-def]
+        res = real(actions)
+        seen.append(np.asarray(res.rewards, np.float64))
+        return res
+
+    ls.task.step = step  # type: ignore[method-assign]
+    ls.run(progress=False)
+    for k, row in enumerate(ls.epoch_rows):
+        assert row["reward"] == float(np.stack(seen[25 * k : 25 * (k + 1)]).mean())

@@ -311,6 +311,7 @@ def test_difference_rewards_include_the_heading_term_without_each_agent() -> Non
     ]
     np.testing.assert_allclose(res.rewards, team - np.array(without), atol=1e-12)
     assert res.score == pytest.approx(team)
+    assert res.rewards[1] < 0  # agent 1 faces away from the others: the team is better without it
 
 
 def test_difference_and_global_rewards_play_the_same_game() -> None:
