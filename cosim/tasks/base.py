@@ -75,18 +75,17 @@ class StepResult(NamedTuple):
     (difference rewards) sets it, so shaped runs are scored like every other run."""
 
 
-def step_score(res: StepResult) -> float:
-    """The number a step contributes to reported rewards (see ``StepResult.score``)."""
-    score = getattr(res, "score", None)
-    return float(np.mean(res.rewards)) if score is None else float(score)
-
-
 def team_rewards(res: StepResult) -> np.ndarray:
-    """What a run's reward columns average for this step, per agent [D] (float64): the
-    rewards, or the score for every agent where the task sets one."""
+    """What reports average for this step, per agent [D] (float64): the rewards, or the
+    score for every agent where the task sets one (see ``StepResult.score``)."""
     rewards = np.asarray(res.rewards, np.float64)
     score = getattr(res, "score", None)
     return rewards if score is None else np.full(rewards.shape, float(score))
+
+
+def step_score(res: StepResult) -> float:
+    """The number a step contributes to a reported reward: the mean of its team rewards."""
+    return float(np.mean(team_rewards(res)))
 
 
 @runtime_checkable

@@ -17,9 +17,9 @@ out (its position and heading): what the team would earn were agent i absent. Ag
 action does not move r_{-i} at the next state, so r_{-i} only takes from agent i's signal
 what the others did. With `coordination: false` it is agent i's margin: zero for an agent
 that covers no landmark, never negative; with the heading term an agent facing away from
-the others lowers the team's reward, and its difference reward can be negative. It is a local reward
-structure in the paper's sense (every agent its own r^i, Section 2). Either way the step's
-score (what runs, evaluations and baselines report) is the global r.
+the others lowers the team's reward, and its difference reward can be negative. It is a
+local reward structure in the paper's sense (every agent its own r^i, Section 2). Either
+way the step's score (what runs, evaluations and baselines report) is the global r.
 
 Order of operations in `step`: clip actions to [-1, 1] -> scale to displacements -> update
 headings -> move -> clip positions -> count the step -> reward on the *new* positions and
