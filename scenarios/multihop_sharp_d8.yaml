@@ -1,0 +1,45 @@
+# A reward that is not flat, part D = 8 (part D = 4: multihop_sharp_d4.yaml; both are
+# reported in docs/results/multihop_sharp/). The split study's D = 8 part
+# (multihop_split_d8.yaml: gamma 0.7, 4000 epochs, the grid over flooding at e^-1) with one
+# change: the coverage factor exp(-d / 0.25) instead of exp(-d / 1). At scale 1 random
+# actions already score 0.69 of a maximum of 1 at D = 8, and an agent 0.03 short of its
+# station costs the team 0.4 %: the learners' critics do not resolve the last hundredths
+# nor who is closest. At 0.25 random scores 0.24 and the same miss costs 1.5 %.
+#   cosim sweep scenarios/multihop_sharp_d4.yaml --out runs/multihop_sharp_d4 --workers 2
+#   cosim sweep scenarios/multihop_sharp_d8.yaml --out runs/multihop_sharp_d8 --workers 2
+#   cosim report runs/multihop_sharp_d4 runs/multihop_sharp_d8 \
+#       --out docs/results/multihop_sharp --eval-episodes 500 --workers 2
+name: multihop-sharp
+seed: 0
+steps: 100000
+network:
+  topology: {kind: grid, n_agents: 8, rows: 2, cols: 4}
+  channel: {kind: bernoulli, p: e^-1, bits_per_slot: 15000}
+  routing: {kind: flooding}
+  schedule: {kind: alternate, tuples_per_batch: 42}
+  slots_per_step: 8
+task:
+  kind: spread
+  n_agents: 8
+  n_landmarks: 8
+  horizon: 25
+  coordination: false
+  coverage_scale: 0.25
+  observation: [landmarks, others]
+  landmark_positions: [-0.75, -0.5, -0.25, -0.5, 0.25, -0.5, 0.75, -0.5,
+                       -0.75, 0.5, -0.25, 0.5, 0.25, 0.5, 0.75, 0.5]
+learner:
+  kind: 3dpg
+  critic: {hidden: [256, 64]}
+  gamma: 0.7
+  batch_size: 64
+  learning_starts: 256
+  tau: 0.05
+  optimizer: {schedule: constant, actor_lr: 0.001, critic_lr: 0.001}
+  exploration: {kind: ou, theta: 0.15, sigma: 0.2, dt: 1.0, reset: never}
+train: {eval_every: 200, eval_episodes: 5, checkpoint_every: 200}
+sweep:
+  seeds: [0, 1, 2]
+  configs:
+    # a 2 x 4 grid, flooding at e^-1: up to 4 hops
+    - {label: "d8,grid,flooding,lambda=e^-1,gamma=0.7,scale=0.25", set: {learner.gamma: 0.7}}

@@ -1,0 +1,31 @@
+# CI-sized version of the sharp-reward study's D = 4 part: 4 epochs of 25 steps, small networks,
+# the 2 x 2 grid with flooding at e^-1 and the shorter-sighted critic (gamma 0.7).
+name: tiny-multihop-sharp-d4
+seed: 0
+steps: 100
+network:
+  topology: {kind: grid, n_agents: 4, rows: 2, cols: 2}
+  channel: {kind: bernoulli, p: e^-1, bits_per_slot: 15000}
+  routing: {kind: flooding}
+  schedule: {kind: alternate, tuples_per_batch: 56}
+task:
+  kind: spread
+  n_agents: 4
+  n_landmarks: 4
+  horizon: 25
+  coordination: false
+  coverage_scale: 0.25
+  observation: [landmarks, others]
+  landmark_positions: [-0.5, -0.5, 0.5, -0.5, -0.5, 0.5, 0.5, 0.5]
+learner:
+  kind: 3dpg
+  critic: {hidden: [32, 16]}
+  gamma: 0.7
+  batch_size: 16
+  learning_starts: 32
+  replay_capacity: 1000
+train: {eval_every: 2, eval_episodes: 1, checkpoint_every: 2}
+sweep:
+  seeds: [0]
+  configs:
+    - {label: "d4,grid,flooding,lambda=e^-1,gamma=0.7,scale=0.25", set: {learner.gamma: 0.7}}
