@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import itertools
 import json
+import os
 import sys
 from importlib import resources
 from pathlib import Path
@@ -21,6 +22,9 @@ EXIT_DIVERGED = 3
 """A learning run stopped on a non-finite number; its finished epochs were written."""
 EXIT_NO_SPACE = 4
 """The disk (or quota) filled up while writing; no run was left looking complete."""
+EXIT_BROKEN_PIPE = 141
+"""Standard output was closed early (``cosim validate x.yaml | head``): 128 + SIGPIPE,
+what a shell reports for a Unix tool stopped the same way."""
 
 
 def default_scenario_path() -> Path:
@@ -426,6 +430,16 @@ def _write_failure(exc: OSError) -> int | None:
     return None
 
 
+def _detach_stdout() -> None:
+    """Point standard output at /dev/null, so that the interpreter's last flush at exit
+    does not report the closed pipe a second time."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):  # no real file descriptor (captured in tests)
+        pass
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     try:
@@ -436,6 +450,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        _detach_stdout()
+        return EXIT_BROKEN_PIPE
     except OSError as exc:
         code = _write_failure(exc)
         if code is None:

@@ -59,6 +59,21 @@ def test_validate_prints_the_resolved_config(tmp_path: Path, scenario_file: Path
     assert scenario_from_dict(data) == load_scenario(scenario_file, ["network.channel.p=e^-2"])
 
 
+def test_closed_stdout_stops_quietly(tmp_path: Path, scenario_file: Path) -> None:
+    """``cosim validate x.yaml | head`` with the reader gone: no traceback, exit 141."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "cosim", "validate", str(scenario_file)],
+        cwd=tmp_path,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
+    assert proc.stdout is not None and proc.stderr is not None
+    proc.stdout.close()  # long before the interpreter has started and written
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=60) == 141, err
+    assert err == ""
+
+
 def test_validate_default_scenario(tmp_path: Path) -> None:
     proc = cosim("validate", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
