@@ -272,11 +272,12 @@ def _check_engine(base: Scenario, traffic: TrafficConfig | None) -> None:
 
 
 def _check_scripted(task: Any, learner: Any) -> None:
-    """A scripted nearest-landmark policy must read the landmarks where the task puts them."""
+    """A scripted landmark policy must read the landmarks (and a matching policy the other
+    agents) where the task puts them."""
     if learner is None:  # a network-only scenario: no learner module to load
         return
     from cosim.tasks.spread import SpreadConfig
-    from learners.config import LANDMARK_POLICIES, ScriptedConfig
+    from learners.config import LANDMARK_POLICIES, MATCHING_POLICIES, ScriptedConfig
 
     if not (isinstance(learner, ScriptedConfig) and learner.policy in LANDMARK_POLICIES):
         return
@@ -298,6 +299,21 @@ def _check_scripted(task: Any, learner: Any) -> None:
         raise ConfigError(
             "learner.n_landmarks",
             f"the task has {task.n_landmarks} landmarks, got {learner.n_landmarks}",
+        )
+    if learner.policy not in MATCHING_POLICIES:
+        return
+    others = task.column_of("others") if task.n_agents > 1 else None
+    if others is None:
+        raise ConfigError(
+            "learner.policy",
+            f"{learner.policy} reads the other agents from the local state, but "
+            f"task.observation {list(task.observation)} has no 'others' (or one agent)",
+        )
+    if learner.others_offset != others:
+        raise ConfigError(
+            "learner.others_offset",
+            f"task.observation puts the other agents at column {others}, got "
+            f"{learner.others_offset}",
         )
 
 

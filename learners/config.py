@@ -28,6 +28,7 @@ from channels.fields import ConfigBase, FieldError, meta, param, register
 
 __all__ = [
     "LANDMARK_POLICIES",
+    "MATCHING_POLICIES",
     "ActorCriticConfig",
     "ConfigBase",
     "DdpgConfig",
@@ -291,7 +292,9 @@ class RandomConfig(LearnerConfig):
     IMPLEMENTED_IN: ClassVar[str] = "learners.random_learner"
 
 
-LANDMARK_POLICIES = ("nearest_landmark", "own_landmark")
+MATCHING_POLICIES = ("closest_claim", "greedy_match")
+"""The scripted policies that also read the other agents' positions from the local state."""
+LANDMARK_POLICIES = ("nearest_landmark", "own_landmark", *MATCHING_POLICIES)
 """The scripted policies that read landmark positions from the local state."""
 
 
@@ -305,8 +308,11 @@ class ScriptedConfig(LearnerConfig):
     policy: str = param(
         "constant",
         doc="constant: repeat `action`; nearest_landmark: head for the closest landmark; "
-        "own_landmark: agent i heads for landmark i (mod the count), a fixed assignment",
-        choices=("constant", "nearest_landmark", "own_landmark"),
+        "own_landmark: agent i heads for landmark i (mod the count), a fixed assignment; "
+        "closest_claim: head for the nearest landmark no other agent is closer to; "
+        "greedy_match: every agent works out the same greedy matching of agents to "
+        "landmarks (closest pair first) and heads for its own",
+        choices=("constant", "nearest_landmark", "own_landmark", *MATCHING_POLICIES),
     )
     action: tuple[float, ...] = param(
         (0.001, 0.0),
@@ -319,6 +325,12 @@ class ScriptedConfig(LearnerConfig):
         0, doc="landmark policies: column of the first landmark's x in the local state", ge=0
     )
     gain: float = param(10.0, doc="landmark policies: action = clip(gain * (l - p))", gt=0.0)
+    others_offset: int = param(
+        0,
+        doc="matching policies: column of the first other agent's x in the local state (the "
+        "other agents' offsets p_j - p_i, in agent order)",
+        ge=0,
+    )
 
     def _check(self) -> None:
         if not self.action:

@@ -1,6 +1,6 @@
 """Scripted policies: the baselines every learned number is read against.
 
-Two policies that do not learn, chosen because the spread task rewards them well or
+Policies that do not learn, chosen because the spread task rewards them well or
 plainly (see ``cosim/tasks/spread.py``):
 
 - ``constant``: every agent repeats one action vector (agent i takes the first
@@ -17,9 +17,23 @@ plainly (see ``cosim/tasks/spread.py``):
   action rule: a fixed assignment agreed in advance, the convention that removes the greedy
   rule's collisions without any exchange. Where there are as many landmarks as agents it
   is what a learned assignment can be read against (an assignment by distance scores more).
+- ``closest_claim``: agent i heads for the nearest of the landmarks it is the closest
+  agent to; when it is the closest to none, for the landmark where it is least behind the
+  closest other agent (own distance minus theirs). A local, one-step rule: who is closest
+  to what now, without the rest of the assignment.
+- ``greedy_match``: every agent works out one matching of agents to landmarks, the
+  closest free (agent, landmark) pair first, repeated, and heads for its own match
+  (agents left over, when there are more agents than landmarks, for their nearest). It
+  reads the landmarks' and the other agents' offsets (``others_offset``: the spread
+  task's "others" component, p_j - p_i in agent order) and recomputes the matching every
+  step. All agents see the same relative geometry, so they agree on the matching up to
+  float rounding of exact ties.
 
-Neither uses randomness or exploration noise. Like the random baseline they keep the
-replay bookkeeping (so data-age analytics work) and exchange empty policies.
+The two matching policies read every other agent's position from their own local state,
+which the spread task gives with its "others" component; they are scripted references for
+what choosing the split by the state is worth, not rules an agent of a partially observed
+network would have. None uses randomness or exploration noise. Like the random baseline
+they keep the replay bookkeeping (so data-age analytics work) and exchange empty policies.
 """
 
 from __future__ import annotations
@@ -30,10 +44,19 @@ import numpy as np
 
 from channels.fields import FieldError
 
-from .config import LANDMARK_POLICIES, ScriptedConfig
+from .config import LANDMARK_POLICIES, MATCHING_POLICIES, ScriptedConfig
 from .random_learner import FixedPolicyLearners
 
-__all__ = ["LANDMARK_POLICIES", "ScriptedConfig", "ScriptedLearners", "move_onto", "nearest"]
+__all__ = [
+    "LANDMARK_POLICIES",
+    "MATCHING_POLICIES",
+    "ScriptedConfig",
+    "ScriptedLearners",
+    "closest_claim",
+    "greedy_matching",
+    "move_onto",
+    "nearest",
+]
 
 
 def nearest(rel: np.ndarray) -> np.ndarray:
@@ -45,6 +68,42 @@ def move_onto(target: np.ndarray, gain: float) -> np.ndarray:
     """The 2 action numbers toward a relative ``target``: ``clip(gain * target, -1, 1)``,
     which lands on it when ``gain`` is 1 / max_displacement and it is within reach."""
     return np.clip(gain * np.asarray(target, dtype=np.float64), -1.0, 1.0).astype(np.float32)
+
+
+def greedy_matching(dist: np.ndarray) -> np.ndarray:
+    """The landmark of every agent (``dist``: agent-to-landmark distances [D, L]) in the
+    greedy matching: the closest pair of a free agent and a free landmark first, until
+    agents or landmarks run out; agents left over take their nearest landmark. Ties go
+    to the lower (agent, landmark) index."""
+    d, n_lm = dist.shape
+    out = np.full(d, -1, dtype=np.intp)
+    free_lm = np.ones(n_lm, dtype=bool)
+    for flat in np.argsort(dist, axis=None, kind="stable"):
+        i, k = divmod(int(flat), n_lm)
+        if out[i] < 0 and free_lm[k]:
+            out[i], free_lm[k] = k, False
+            if not free_lm.any() or (out >= 0).all():
+                break
+    left = out < 0
+    out[left] = dist[left].argmin(axis=1)
+    return out
+
+
+def closest_claim(dist: np.ndarray, agent: int) -> int:
+    """The landmark ``agent`` heads for under ``closest_claim`` (``dist`` [D, L]): its
+    nearest among those it is the closest agent to, else the one where its distance minus
+    the closest other agent's is least."""
+    mine = np.flatnonzero(dist.argmin(axis=0) == agent)
+    if mine.size:
+        return int(mine[np.argmin(dist[agent, mine])])
+    others = np.delete(dist, agent, axis=0).min(axis=0)
+    return int(np.argmin(dist[agent] - others))
+
+
+def _positions_seen_by(state: np.ndarray, agent: int, n_agents: int, offset: int) -> np.ndarray:
+    """Every agent's position relative to ``agent`` [D, 2], from its "others" offsets."""
+    others = state[offset : offset + 2 * (n_agents - 1)].reshape(-1, 2)
+    return np.insert(others, agent, 0.0, axis=0)
 
 
 class ScriptedLearners(FixedPolicyLearners):
@@ -72,6 +131,16 @@ class ScriptedLearners(FixedPolicyLearners):
                 )
             if min(self.act_dims) < 2:
                 raise FieldError("policy", f"{cfg.policy} needs 2 action numbers per agent")
+        if cfg.policy in MATCHING_POLICIES:
+            need = cfg.others_offset + 2 * (self.n_agents - 1)
+            if self.n_agents < 2:
+                raise FieldError("policy", f"{cfg.policy} needs at least 2 agents")
+            if min(self.obs_dims) < need:
+                raise FieldError(
+                    "others_offset",
+                    f"{self.n_agents - 1} other agents from column {cfg.others_offset} need "
+                    f"{need} state numbers, an agent has {min(self.obs_dims)}",
+                )
         self._constant = np.asarray(cfg.action, dtype=np.float32)
 
     def act(self, local_states: Sequence[np.ndarray], explore: bool) -> list[np.ndarray]:
@@ -82,9 +151,23 @@ class ScriptedLearners(FixedPolicyLearners):
         cfg, out = self.cfg, []
         lo = cfg.landmark_offset
         for i, (s, dim) in enumerate(zip(local_states, self.act_dims, strict=True)):
-            rel = np.asarray(s, dtype=np.float64)[lo : lo + 2 * cfg.n_landmarks].reshape(-1, 2)
-            target = rel[i % cfg.n_landmarks] if cfg.policy == "own_landmark" else nearest(rel)
+            state = np.asarray(s, dtype=np.float64)
+            rel = state[lo : lo + 2 * cfg.n_landmarks].reshape(-1, 2)
+            target = self._target(i, state, rel)
             a = np.zeros(dim, dtype=np.float32)
             a[:2] = move_onto(target, cfg.gain)
             out.append(a)
         return out
+
+    def _target(self, agent: int, state: np.ndarray, rel: np.ndarray) -> np.ndarray:
+        """The landmark offset ``agent`` heads for (``rel``: landmarks relative to it)."""
+        policy = self.cfg.policy
+        if policy == "own_landmark":
+            return rel[agent % self.cfg.n_landmarks]
+        if policy == "nearest_landmark":
+            return nearest(rel)
+        pos = _positions_seen_by(state, agent, self.n_agents, self.cfg.others_offset)
+        dist = np.linalg.norm(pos[:, None, :] - rel[None, :, :], axis=2)
+        if policy == "closest_claim":
+            return rel[closest_claim(dist, agent)]
+        return rel[greedy_matching(dist)[agent]]
