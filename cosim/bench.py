@@ -304,7 +304,7 @@ def bench_step(
     from cosim.lockstep import Lockstep
     from learners.bench import bf16_hardware, cpu_model
 
-    def ms_per_step(learner: dict[str, Any]) -> float:
+    def ms_per_step(learner: dict[str, Any]) -> tuple[float, Any]:
         sc = scenario_from_dict(step_scenario(n_agents, learner, steps, slots_per_step))
         ls = Lockstep(sc)
         t0 = time.perf_counter()
@@ -313,12 +313,13 @@ def bench_step(
         ready = getattr(ls.learners, "ready", None)  # actor-critic kinds: replay warm
         if ready is not None and any(ready()):
             raise RuntimeError("the non-training run reached learning_starts and trained")
-        return wall / steps * 1e3
+        return wall / steps * 1e3, ls.learners
 
     never = max(20000, steps + 1)  # a replay that never fills up to learning_starts
     idle = {"kind": "3dpg", "replay_capacity": never, "learning_starts": never}
-    nontrain = ms_per_step(idle)
-    rand = ms_per_step({"kind": "random"})
+    nontrain, learners = ms_per_step(idle)
+    rand, _ = ms_per_step({"kind": "random"})
+    replay = learners.replay
     obs_dim = 2 * n_agents + 2 * (n_agents - 1)
     train = _train_figures(n_agents, obs_dim, train_steps, threads, activation)
     train_ms = float(train["ms_per_step"])
@@ -335,6 +336,10 @@ def bench_step(
         "random_ms_per_step": rand,
         "train_ms_per_step": train_ms,
         "nontrain_share": nontrain / (nontrain + train_ms),
+        # the idle run's replays: rows the agents' rings hold, and the distinct ones the
+        # shared pool stores (a global tuple reaches most agents: D rows, one stored)
+        "replay_rows_held": int(sum(replay.size)),
+        "replay_rows_pooled": int(replay.pooled),
         "threads": train["threads"],
         "cpu": cpu_model(),
         "bf16_hardware": bf16_hardware(),

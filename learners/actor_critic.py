@@ -151,7 +151,6 @@ class ActorCriticLearners(Learners):
         self._d_own = torch.empty(d, b, amax, device=dev)
         self._coef_cache: dict[tuple[bool, ...], tuple[Tensor, ...]] = {}
         # flat views the step's index_selects read and write
-        self._replay_rows = self.replay.data.view(-1, row)
         self._batch_rows = self._batch.view(-1, row)
         self._actor_rows = self.actors.view(-1, self.actor_layout.n_params)
         self._flat_x = (
@@ -463,10 +462,7 @@ class ActorCriticLearners(Learners):
         tp, cp, ap = self._tower_pass, self._critic_pass, self._actor_pass
 
         rows = self.replay.sample_indices(b, mask, self.gen_sample)
-        rows_t = torch.from_numpy((rows + self._replay_offsets).reshape(-1))
-        if not self._host:
-            rows_t = rows_t.to(self.device)
-        torch.index_select(self._replay_rows, 0, rows_t, out=self._batch_rows)
+        self.replay.gather_flat((rows + self._replay_offsets).reshape(-1), out=self._batch_rows)
 
         # every actor tower the step needs, one bmm per layer; the actor parameters do not
         # change before the actor step, so these outputs serve both steps

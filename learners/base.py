@@ -156,8 +156,7 @@ class Learners(abc.ABC):
         boot = np.ones((rows[0].shape[0], 1), np.float32)
         if terminal is not None:
             boot[flags, 0] = 0.0
-        block = torch.from_numpy(np.concatenate([*rows, boot], axis=1)).to(self.device)
-        self.replay.add(agent, block)
+        self.replay.add(agent, np.concatenate([*rows, boot], axis=1))
 
     def replay_size(self, agent: int) -> int:
         """Number of tuples in ``agent``'s replay memory."""

@@ -21,10 +21,10 @@ def test_ring_buffer_wraps_per_agent() -> None:
     rb.add(0, _rows(3, 4))  # wraps: keeps 2..6
     rb.add(1, _rows(100, 2))
     assert rb.size == [5, 2] and rb.pos == [2, 2] and rb.added == [7, 2]
-    assert sorted(rb.data[0, :, 0].tolist()) == [2, 3, 4, 5, 6]
-    assert torch.all(rb.data[..., 3] == 0)  # the zero column is never written
+    assert sorted(rb.stack()[0, :, 0].tolist()) == [2, 3, 4, 5, 6]
+    assert torch.all(rb.stack()[..., 3] == 0)  # the zero column is never written
     rb.add(1, _rows(200, 12))  # oversized write keeps the newest 5
-    assert sorted(rb.data[1, :, 0].tolist()) == [207, 208, 209, 210, 211]
+    assert sorted(rb.stack()[1, :, 0].tolist()) == [207, 208, 209, 210, 211]
     assert rb.size[1] == 5
 
 
@@ -106,12 +106,12 @@ def test_a_state_keeps_each_shared_row_once_and_restores_the_stack_bit_for_bit()
     assert state["own"][:, 0].tolist() == [0.0] * 20 + [10.0] * 20 + [20.0] * 10
     back = BatchedReplay(3, 20, 5, own_columns=(2,))
     back.load_state_dict(state)
-    assert rb.data.numpy().tobytes() == back.data.numpy().tobytes()
+    assert rb.stack().numpy().tobytes() == back.stack().numpy().tobytes()
     assert (back.pos, back.size, back.added) == (rb.pos, rb.size, rb.added)
     # the full stack earlier versions kept still loads
     old = BatchedReplay(3, 20, 5, own_columns=(2,))
-    old.load_state_dict({"data": rb.data.clone(), "pos": rb.pos, "size": rb.size, "added": [0] * 3})
-    assert torch.equal(old.data, rb.data)
+    old.load_state_dict({"data": rb.stack(), "pos": rb.pos, "size": rb.size, "added": [0] * 3})
+    assert old.stack().numpy().tobytes() == rb.stack().numpy().tobytes()
 
 
 def test_a_state_of_other_sizes_is_refused() -> None:
@@ -128,23 +128,67 @@ def test_a_state_of_other_sizes_is_refused() -> None:
         BatchedReplay(2, 8, 4, own_columns=(4,))
 
 
-@settings(max_examples=60, deadline=None)
-@given(
-    st.lists(st.lists(st.sampled_from([0.0, -0.0, 1.0, float("nan")]), min_size=3, max_size=3)),
-    st.booleans(),
-)
-def test_distinct_rows_are_exact_even_when_hashes_collide(
-    rows: list[list[float]], collide: bool
-) -> None:
-    import learners.replay as replay
+class _NaiveReplay:
+    """The full stack, written row by row: what the pooled replay must read back."""
 
-    arr = np.array(rows, np.float32).reshape(-1, 3)
-    real = replay._row_hash
-    if collide:  # every row the same hash: the byte-exact sort has to sort it out
-        replay._row_hash = lambda words: np.zeros(len(words), np.uint64)
-    try:
-        distinct, index = replay.distinct_rows(arr)
-    finally:
-        replay._row_hash = real
-    assert distinct[index].tobytes() == arr.tobytes()
-    assert len({r.tobytes() for r in arr}) == len(distinct)
+    def __init__(self, n_agents: int, capacity: int, width: int) -> None:
+        self.data = np.zeros((n_agents, capacity, width + 1), np.float32)
+        self.pos = [0] * n_agents
+        self.size = [0] * n_agents
+
+    def add(self, agent: int, rows: np.ndarray) -> None:
+        for row in rows:
+            self.data[agent, self.pos[agent], :-1] = row
+            self.pos[agent] = (self.pos[agent] + 1) % self.data.shape[1]
+            self.size[agent] = min(self.size[agent] + 1, self.data.shape[1])
+
+
+TUPLES = np.array(
+    [[0.0, 1.0, 2.0], [-0.0, 1.0, 2.0], [float("nan"), 1.0, 2.0], [3.0, 4.0, 5.0], [3.0, 9.0, 5.0]],
+    np.float32,
+)
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    st.lists(
+        st.tuples(
+            st.integers(0, 2),  # agent
+            st.lists(st.tuples(st.integers(0, 4), st.integers(-2, 2)), min_size=1, max_size=9),
+        ),
+        max_size=12,
+    )
+)
+def test_the_pool_reads_back_what_a_full_stack_would(writes) -> None:
+    """Any sequence of writes (shared tuples, their own column varying, rings wrapping, an
+    oversized write) reads back bit for bit; the pool holds each referenced row once and
+    frees what no ring holds any more; a state dict round trip changes nothing."""
+    rb, naive = BatchedReplay(3, 4, 3, own_columns=(1,)), _NaiveReplay(3, 4, 3)
+    for agent, picks in writes:
+        rows = TUPLES[[k for k, _ in picks]].copy()
+        rows[:, 1] = [own for _, own in picks]
+        rb.add(agent, torch.from_numpy(rows))
+        naive.add(agent, rows)
+        assert rb.stack().numpy().tobytes() == naive.data.tobytes()
+        held = {naive.data[i, j, [0, 2]].tobytes() for i in range(3) for j in range(naive.size[i])}
+        assert rb.pooled == len(held)
+    assert (rb.pos, rb.size) == (naive.pos, naive.size)
+    back = BatchedReplay(3, 4, 3, own_columns=(1,))
+    back.load_state_dict(rb.state_dict())
+    assert back.stack().numpy().tobytes() == naive.data.tobytes()
+    assert back.pooled == rb.pooled and (back.pos, back.size) == (rb.pos, rb.size)
+
+
+def test_the_pool_grows_and_gathers_what_was_stored() -> None:
+    rng = np.random.default_rng(3)
+    rows = rng.standard_normal((5000, 6)).astype(np.float32)
+    rb = BatchedReplay(2, 3000, 6)
+    rb.add(0, torch.from_numpy(rows[:3000]))
+    rb.add(1, torch.from_numpy(rows[2000:]))  # 1000 shared with agent 0
+    assert rb.pooled == 5000 and len(rb.rows) > 5000
+    idx = np.array([[0, 2999, 17], [0, 2999, 5]])
+    got = rb.gather(idx).numpy()
+    np.testing.assert_array_equal(got[0, :, :6], rows[[0, 2999, 17]])
+    np.testing.assert_array_equal(got[1, :, :6], rows[[2000, 4999, 2005]])
+    assert not got[..., 6].any()  # the zero column
+    np.testing.assert_array_equal(rb.agent_rows(1).numpy()[:, :6], rows[2000:])

@@ -185,7 +185,7 @@ def test_resume_from_a_checkpoint_of_an_earlier_version(tmp_path: Path) -> None:
     width = 2 * 12 + 4 + 2  # [s | a | r | s_next | bootstrap], 2 agents of 6 numbers
     replay = BatchedReplay(2, SMALL_LEARNER["replay_capacity"], width, own_columns=(16,))
     replay.load_state_dict(state["replay"])  # today's compact rows, as the full stack
-    data, col = replay.data, width - 1
+    data, col = replay.stack(), width - 1
     state["replay"] = {
         **{k: state["replay"][k] for k in ("pos", "size", "added")},
         "data": torch.cat([data[..., :col], data[..., col + 1 :]], -1).clone(),

@@ -230,7 +230,7 @@ def test_terminal_steps_reach_the_replay_as_no_bootstrap(fake_module: str, trunc
     for i in range(2):
         n = ln.replay_size(i)
         assert n >= 27
-        boot = ln.replay.data[i, :n, ln.bootstrap_column].numpy()
+        boot = ln.replay.agent_rows(i)[:, ln.bootstrap_column].numpy()
         expected = np.where((np.arange(n) % 3 == 2) & (not truncate), 0.0, 1.0)
         np.testing.assert_array_equal(boot, expected)
 
