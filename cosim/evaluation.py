@@ -10,7 +10,10 @@ way. The baselines are
 - ``best constant``: the best constant action over a grid of sizes and two directions;
 - ``nearest landmark``: the ``scripted`` greedy rule (spread tasks only);
 - ``own landmark``: the ``scripted`` fixed assignment, agent i to landmark i (spread tasks
-  with several agents).
+  with several agents);
+- ``greedy match``: the ``scripted`` greedy matching of agents to landmarks, worked out by
+  every agent from where all of them are (spread tasks with several agents): the split
+  chosen by the state, which a fixed assignment cannot match.
 
 They share their episodes: every policy is scored on the same draws of agents and
 landmarks (``baseline_rng``), so differences between them are not sampling noise of the
@@ -102,20 +105,27 @@ def _score(
 
 
 def _landmark_policy(task_cfg: Any, policy: str) -> tuple[Any, Any] | None:
-    """(task, scripted ``policy`` config) for a spread task, else None."""
+    """(task, scripted ``policy`` config) for a spread task, else None. The task's local
+    state gains the components the policy reads where it lacks them (a fixed policy's
+    reward does not depend on what else the agents observe)."""
     from cosim.tasks.spread import AUTHORS_LAYOUT, SpreadConfig
-    from learners.config import ScriptedConfig
+    from learners.config import MATCHING_POLICIES, ScriptedConfig
 
     if not isinstance(task_cfg, SpreadConfig):
         return None
-    if task_cfg.column_of("landmarks") is None:  # a fixed policy's reward ignores the layout
+    matching = policy in MATCHING_POLICIES
+    if matching and task_cfg.n_agents < 2:
+        return None
+    if task_cfg.column_of("landmarks") is None:
         task_cfg = dataclasses.replace(task_cfg, observation=AUTHORS_LAYOUT + task_cfg.observation)
-    gain = 1.0 / task_cfg.max_displacement
+    if matching and task_cfg.column_of("others") is None:
+        task_cfg = dataclasses.replace(task_cfg, observation=(*task_cfg.observation, "others"))
     cfg = ScriptedConfig(
         policy=policy,
         n_landmarks=task_cfg.n_landmarks,
         landmark_offset=int(task_cfg.column_of("landmarks") or 0),
-        gain=gain,
+        gain=1.0 / task_cfg.max_displacement,
+        others_offset=int(task_cfg.column_of("others") or 0),
     )
     return task_cfg, cfg
 
@@ -156,10 +166,13 @@ def baseline_configs(task_cfg: Any) -> dict[str, tuple[Any, Any]]:
     }
     greedy = _landmark_policy(task_cfg, "nearest_landmark")
     own = _landmark_policy(task_cfg, "own_landmark")
+    match = _landmark_policy(task_cfg, "greedy_match")
     if greedy is not None:
         out["nearest landmark"] = greedy
     if own is not None and task_cfg.n_agents > 1:  # an assignment needs several agents
         out["own landmark"] = own
+    if match is not None:
+        out["greedy match"] = match
     return out
 
 

@@ -394,6 +394,7 @@ _BASELINE_STYLES = {
     "best constant": "-.",
     "nearest landmark": (0, (5, 1, 1, 1, 1, 1)),
     "own landmark": (0, (8, 2)),
+    "greedy match": (0, (2, 2)),
 }
 
 
@@ -856,7 +857,9 @@ _BASELINE_NOTE = (
     "mean ± std over episodes. random: uniform actions; stand still: the constant action "
     "(0.001, 0); best constant: the best of a grid of constant actions; nearest landmark: "
     "every agent heads for its closest landmark; own landmark: agent i heads for landmark i, "
-    "an assignment agreed in advance (spread tasks). See cosim/evaluation.py."
+    "an assignment agreed in advance; greedy match: every agent works out the greedy "
+    "matching of agents to landmarks (the closest pair first) from where all of them are "
+    "and heads for its own (spread tasks). See cosim/evaluation.py."
 )
 
 

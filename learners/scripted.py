@@ -30,10 +30,11 @@ plainly (see ``cosim/tasks/spread.py``):
   float rounding of exact ties.
 
 The two matching policies read every other agent's position from their own local state,
-which the spread task gives with its "others" component; they are scripted references for
-what choosing the split by the state is worth, not rules an agent of a partially observed
-network would have. None uses randomness or exploration noise. Like the random baseline
-they keep the replay bookkeeping (so data-age analytics work) and exchange empty policies.
+which the spread task gives with its "others" component: what choosing the split by the
+state is worth to agents that see everyone (``greedy_match`` is one of the report's
+baselines, ``cosim/evaluation.py``), not a rule for agents that see only their neighbours.
+None uses randomness or exploration noise. Like the random baseline they keep the replay
+bookkeeping (so data-age analytics work) and exchange empty policies.
 """
 
 from __future__ import annotations

@@ -194,6 +194,7 @@ def test_baselines_variance_and_posthoc_evaluation(
         "stand still",
         "nearest landmark",
         "own landmark",
+        "greedy match",
         "best constant",
     ]
     assert (b["episodes"] == 40).all() and b["group"].nunique() == 1
@@ -219,7 +220,7 @@ def test_baselines_variance_and_posthoc_evaluation(
     assert "## Training variance" in md
     # learning speed: one column per baseline level, the epoch or nothing
     speed = pd.read_csv(rep / "learning_speed.csv").set_index("label")
-    assert len(speed.columns) == 6 and "## Learning speed" in md
+    assert len(speed.columns) == len(b) + 1 and "## Learning speed" in md
     assert speed.columns[-1].startswith("0.9 x lowest final (") and speed.iloc[:, -1].notna().all()
     assert speed.columns[0] == f"random ({b.loc['random', 'reward']:.3f})"
     still = f"stand still ({b.loc['stand still', 'reward']:.3f})"

@@ -48,15 +48,25 @@ def test_step_rewards_average_to_the_episode_rewards() -> None:
 
 def test_the_fixed_assignment_settles_on_the_stations() -> None:
     """own landmark reaches every station within the horizon (2 / 0.1 = 20 steps at most,
-    per axis), where the coverage reward is exactly 1; the greedy rule's collisions keep
-    it below that at every step."""
+    per axis), where the coverage reward is exactly 1, and so does greedy match on these
+    episodes; the greedy rule's collisions keep it below that at every step."""
     base = baseline_step_rewards(FIXED, 40)
     own, greedy = base["own landmark"].mean(axis=0), base["nearest landmark"].mean(axis=0)
     assert own[20:] == pytest.approx(1.0, abs=1e-12)
     assert np.all(np.diff(own) >= 0)  # never farther: each agent flies straight to its own
     assert own[0] < 0.7
     assert greedy.max() < 0.9 and own.mean() > greedy.mean()
-    assert set(base) == {"random", "stand still", "nearest landmark", "own landmark"}
+    # the split chosen by the state: it too ends on every station, and it gets there sooner
+    match = base["greedy match"].mean(axis=0)
+    assert match[20:] == pytest.approx(1.0, abs=1e-12)
+    assert match.mean() > own.mean() + 0.02
+    assert set(base) == {
+        "random",
+        "stand still",
+        "nearest landmark",
+        "own landmark",
+        "greedy match",
+    }
 
 
 def test_by_step_table_and_cli_on_a_finished_run(tmp_path: Path) -> None:
