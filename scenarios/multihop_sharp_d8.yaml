@@ -1,14 +1,14 @@
-# A reward that is not flat, part D = 8 (part D = 4: multihop_sharp_d4.yaml; both are
-# reported in docs/results/multihop_sharp/). The split study's D = 8 part
-# (multihop_split_d8.yaml: gamma 0.7, 4000 epochs, the grid over flooding at e^-1) with one
-# change: the coverage factor exp(-d / 0.25) instead of exp(-d / 1). At scale 1 random
-# actions already score 0.69 of a maximum of 1 at D = 8, and an agent 0.03 short of its
-# station costs the team 0.4 %: the learners' critics do not resolve the last hundredths
-# nor who is closest. At 0.25 random scores 0.24 and the same miss costs 1.5 %.
+# A reward that is not flat, part D = 8 (part D = 4: multihop_sharp_d4.yaml). Both are
+# reported in the last section of docs/results/multihop_split/README.md. This is the split
+# study's D = 8 part (multihop_split_d8.yaml: gamma 0.7, 4000 epochs, the grid over flooding
+# at e^-1) with one change: the coverage factor exp(-d / 0.25) instead of exp(-d / 1). At
+# scale 1 random actions already score 0.60-0.70 of a maximum of 1, and at D = 8 an agent
+# 0.03 short of its station costs the team 0.4 %. At 0.25 random scores 0.14-0.24, and the
+# same miss costs 1.5 %.
 #   cosim sweep scenarios/multihop_sharp_d4.yaml --out runs/multihop_sharp_d4 --workers 2
 #   cosim sweep scenarios/multihop_sharp_d8.yaml --out runs/multihop_sharp_d8 --workers 2
-#   cosim report runs/multihop_sharp_d4 runs/multihop_sharp_d8 \
-#       --out docs/results/multihop_sharp --eval-episodes 500 --workers 2
+#   cosim diagnose runs/multihop_sharp_d4 --episodes 100
+#   cosim diagnose runs/multihop_sharp_d8 --episodes 100
 name: multihop-sharp
 seed: 0
 steps: 100000
