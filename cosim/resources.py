@@ -131,11 +131,17 @@ def _learning_needs(sc: Scenario) -> list[Need]:
     ]
     cap = getattr(sc.learner, "replay_capacity", 0)
     if cap:
+        # one shared pool of distinct rows (learners/replay.py): a global tuple in every
+        # agent's replay is stored once. The agents' windows are offset by their delays:
+        # 1.0 capacity of distinct rows on the split study's D = 8 grid (20,004 for 8 x
+        # 20,000 entries), 1.25 with the pool's growth; two allow for far-apart windows.
+        # Each ring entry adds its slot and its own reward.
+        pooled = min(n, 2) * cap * 4 * (2 * obs + act + n)
         needs.append(
             Need(
                 many or "learner.replay_capacity",
                 "the replay memories",
-                4 * n * cap * (2 * obs + act + n),
+                pooled + 12 * n * cap,
             )
         )
     critic = getattr(sc.learner, "critic", None)
