@@ -440,10 +440,31 @@ def _detach_stdout() -> None:
         pass
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = parser().parse_args(argv)
+def _stdout_broken() -> bool:
+    """Whether standard output is a pipe whose reader has gone (a broken pipe elsewhere, to
+    a worker say, is a bug and keeps its traceback)."""
     try:
-        return int(args.func(args) or 0)
+        sys.stdout.flush()
+    except (BrokenPipeError, ValueError):
+        return True
+    try:  # unbuffered output has nothing left to flush: ask the pipe itself (POSIX)
+        import select
+
+        poller = select.poll()
+        poller.register(sys.stdout.fileno(), select.POLLOUT)
+        return any(ev & (select.POLLERR | select.POLLHUP) for _, ev in poller.poll(0))
+    except (AttributeError, OSError, ValueError):
+        return False
+
+
+def main(argv: list[str] | None = None) -> int:
+    try:
+        try:
+            args = parser().parse_args(argv)
+            code = int(args.func(args) or 0)
+        finally:  # what is still buffered (a short output, --help) meets a closed pipe here
+            sys.stdout.flush()
+        return code
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_USER_ERROR
@@ -451,6 +472,8 @@ def main(argv: list[str] | None = None) -> int:
         print("interrupted", file=sys.stderr)
         return 130
     except BrokenPipeError:
+        if not _stdout_broken():
+            raise
         _detach_stdout()
         return EXIT_BROKEN_PIPE
     except OSError as exc:

@@ -302,12 +302,14 @@ def _check_scripted(task: Any, learner: Any) -> None:
         )
     if learner.policy not in MATCHING_POLICIES:
         return
-    others = task.column_of("others") if task.n_agents > 1 else None
+    if task.n_agents < 2:
+        raise ConfigError("learner.policy", f"{learner.policy} needs task.n_agents >= 2")
+    others = task.column_of("others")
     if others is None:
         raise ConfigError(
             "learner.policy",
             f"{learner.policy} reads the other agents from the local state, but "
-            f"task.observation {list(task.observation)} has no 'others' (or one agent)",
+            f"task.observation {list(task.observation)} has no 'others'",
         )
     if learner.others_offset != others:
         raise ConfigError(

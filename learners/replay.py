@@ -11,7 +11,7 @@ observations than the widest one) gather from.
 
 Rows are matched by a 128-bit BLAKE2 digest of their bytes (own columns zeroed), the way
 content-addressed stores are: two different rows would have to share a digest for a
-replay to return a wrong one (odds of about 1e-29 for a million rows). Slot 0 is a row of
+replay to return a wrong one (odds of about 1e-27 for a million rows). Slot 0 is a row of
 zeros that unfilled ring entries point to, so they read as zeros. At D = 8 the pool holds
 about a seventh of the rows the agents' rings refer to, and a state dict keeps the same.
 """
@@ -81,16 +81,10 @@ class BatchedReplay:
         """The pool slot of every ring entry [agent, position] (0: unfilled)."""
         self.own = torch.zeros(d * cap, len(self.own_columns), device=self.device)
         """Every ring entry's own columns, flat: agent * capacity + position."""
-        self._views()
         self._refs = np.zeros(len(self.rows), np.int64)  # ring entries per slot (not 0's)
         self._key: list[bytes | None] = [None] * len(self.rows)
         self._slot_of: dict[bytes, int] = {}
         self._free = list(range(len(self.rows) - 1, 0, -1))  # popped from the end: 1 first
-
-    def _views(self) -> None:
-        """numpy views of the pool and the own columns, for writes on the CPU."""
-        if self._host:
-            self._rows_np, self._own_np = self.rows.numpy(), self.own.numpy()
 
     @property
     def zero_column(self) -> int:
@@ -109,8 +103,9 @@ class BatchedReplay:
         n = rows.shape[0]
         if n == 0:
             return
-        block = rows.detach().cpu().numpy() if isinstance(rows, Tensor) else np.asarray(rows)
-        block = np.ascontiguousarray(block, dtype=np.float32)
+        if isinstance(rows, Tensor):
+            rows = rows.detach().to("cpu", torch.float32).numpy()
+        block = np.ascontiguousarray(rows, dtype=np.float32)
         cap = self.capacity
         if n > cap:  # only the newest ``cap`` rows survive a single oversized write
             self.pos[agent] = (self.pos[agent] + n - cap) % cap
@@ -137,10 +132,10 @@ class BatchedReplay:
                 self._release(old)
             ring[q] = slot
         entries = agent * cap + (p + np.arange(n)) % cap
-        if self._host:  # numpy's fancy assignment: a few us, not torch's 20
+        if self._host:  # numpy's fancy assignment (views made here, so copies stay whole)
             if new_slots:
-                self._rows_np[new_slots, : self.width] = shared[new_rows]
-            self._own_np[entries] = own
+                self.rows.numpy()[new_slots, : self.width] = shared[new_rows]
+            self.own.numpy()[entries] = own
         else:
             if new_slots:
                 data = torch.from_numpy(shared[new_rows]).to(self.device)
@@ -158,7 +153,6 @@ class BatchedReplay:
             old = len(self.rows)
             grow = max(old // 4, 1024)
             self.rows = torch.cat([self.rows, self.rows.new_zeros(grow, self.width + 1)])
-            self._views()
             self._refs = np.concatenate([self._refs, np.zeros(grow, np.int64)])
             self._key += [None] * grow
             self._free = list(range(old + grow - 1, old - 1, -1))

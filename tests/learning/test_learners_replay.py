@@ -149,9 +149,10 @@ TUPLES = np.array(
 )
 
 
+@pytest.mark.parametrize("device_path", [False, True])
 @settings(max_examples=150, deadline=None)
 @given(
-    st.lists(
+    writes=st.lists(
         st.tuples(
             st.integers(0, 2),  # agent
             st.lists(st.tuples(st.integers(0, 4), st.integers(-2, 2)), min_size=1, max_size=9),
@@ -159,11 +160,13 @@ TUPLES = np.array(
         max_size=12,
     )
 )
-def test_the_pool_reads_back_what_a_full_stack_would(writes) -> None:
+def test_the_pool_reads_back_what_a_full_stack_would(writes, device_path: bool) -> None:
     """Any sequence of writes (shared tuples, their own column varying, rings wrapping, an
     oversized write) reads back bit for bit; the pool holds each referenced row once and
-    frees what no ring holds any more; a state dict round trip changes nothing."""
+    frees what no ring holds any more; a state dict round trip changes nothing. Also
+    through the writes a GPU replay makes (torch indexing instead of numpy views)."""
     rb, naive = BatchedReplay(3, 4, 3, own_columns=(1,)), _NaiveReplay(3, 4, 3)
+    rb._host = not device_path
     for agent, picks in writes:
         rows = TUPLES[[k for k, _ in picks]].copy()
         rows[:, 1] = [own for _, own in picks]
@@ -192,3 +195,23 @@ def test_the_pool_grows_and_gathers_what_was_stored() -> None:
     np.testing.assert_array_equal(got[1, :, :6], rows[[2000, 4999, 2005]])
     assert not got[..., 6].any()  # the zero column
     np.testing.assert_array_equal(rb.agent_rows(1).numpy()[:, :6], rows[2000:])
+
+
+def test_a_copied_replay_writes_into_its_own_pool() -> None:
+    import copy
+
+    rb = BatchedReplay(2, 4, 3, own_columns=(1,))
+    rb.add(0, np.ones((2, 3), np.float32))
+    twin = copy.deepcopy(rb)
+    twin.add(1, np.full((1, 3), 7.0, np.float32))
+    assert twin.agent_rows(1)[:, :3].tolist() == [[7.0, 7.0, 7.0]]
+    assert rb.size == [2, 0] and rb.pooled == 1
+
+
+def test_rows_of_other_dtypes_are_stored_as_float32() -> None:
+    rb = BatchedReplay(1, 4, 2)
+    rb.add(0, torch.tensor([[0.5, -2.0]], dtype=torch.bfloat16))
+    rb.add(0, np.array([[0.25, 3.0]], np.float64))
+    assert rb.agent_rows(0)[:, :2].tolist() == [[0.5, -2.0], [0.25, 3.0]]
+    with pytest.raises(ValueError, match=r"^rows: "):
+        rb.add(0, np.zeros((1, 3), np.float32))

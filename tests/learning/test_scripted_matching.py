@@ -53,6 +53,12 @@ def test_greedy_matching_with_unequal_counts() -> None:
     assert greedy_matching(np.array([[0.3, 0.2, 0.9], [0.1, 0.5, 0.6]])).tolist() == [1, 0]
 
 
+def test_greedy_matching_is_greedy_not_least_total() -> None:
+    """The closest pair first, even where a trade would cost less in total (agent 0 to
+    landmark 1 and agent 1 to landmark 0: 3.1 against 11)."""
+    assert greedy_matching(np.array([[1.0, 2.0], [1.1, 10.0]])).tolist() == [0, 1]
+
+
 def test_greedy_matching_is_optimal_where_greed_is() -> None:
     """Against brute force: greedy is the least-total matching when every agent's
     closest landmark is distinct (nothing to trade)."""

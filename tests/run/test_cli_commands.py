@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -59,18 +60,31 @@ def test_validate_prints_the_resolved_config(tmp_path: Path, scenario_file: Path
     assert scenario_from_dict(data) == load_scenario(scenario_file, ["network.channel.p=e^-2"])
 
 
-def test_closed_stdout_stops_quietly(tmp_path: Path, scenario_file: Path) -> None:
-    """``cosim validate x.yaml | head`` with the reader gone: no traceback, exit 141."""
+@pytest.mark.parametrize("args", [["validate", "SCENARIO"], ["validate", "--help"]])
+@pytest.mark.parametrize("unbuffered", [False, True])
+def test_closed_stdout_stops_quietly(
+    tmp_path: Path, scenario_file: Path, args: list[str], unbuffered: bool
+) -> None:
+    """``cosim validate x.yaml | head`` with the reader gone: no traceback, exit 141, with
+    standard output buffered (the output then meets the closed pipe at the last flush) or
+    not."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}
+    if unbuffered:
+        env["PYTHONUNBUFFERED"] = "1"
+    argv = [str(scenario_file) if a == "SCENARIO" else a for a in args]
     proc = subprocess.Popen(
-        [sys.executable, "-m", "cosim", "validate", str(scenario_file)],
+        [sys.executable, "-m", "cosim", *argv],
         cwd=tmp_path,
+        env=env,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
     )
     assert proc.stdout is not None and proc.stderr is not None
     proc.stdout.close()  # long before the interpreter has started and written
     err = proc.stderr.read().decode()
-    assert proc.wait(timeout=60) == 141, err
+    # argparse itself drops a failed write of --help unbuffered, and exits 0
+    expected = {0, 141} if "--help" in args and unbuffered else {141}
+    assert proc.wait(timeout=60) in expected, err
     assert err == ""
 
 
