@@ -261,20 +261,11 @@ def _run_states(out: Path) -> dict[str, str]:
     return state
 
 
-def test_sweep_killed_midway_resumes_to_the_same_results(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
-    from cosim.sweep import LOCK, run_sweep
-
-    f = _write(tmp_path / "s.yaml", SWEEP)
-    ref = tmp_path / "ref"
-    assert run_sweep(f, ref, workers=0, progress=False).exit_code == 0
-    want = _results(ref)
-    assert len(want) == 4
-
-    out = tmp_path / "out"
+def _kill_sweep_midway(f: Path, out: Path, delay: float) -> dict[str, str] | None:
+    """Run a sweep of 2 workers and kill its process group once a run has finished and
+    another has checkpointed (plus ``delay`` seconds); the runs' states then, or None when
+    the sweep was not caught mid-way (it ended first, or the delay let every run finish)."""
     proc = _start("sweep", str(f), "--out", str(out), "--workers", "2")
-    delay = random.Random(7).uniform(0.0, 0.3)
     try:
         deadline = time.monotonic() + 120
         while True:  # mid-way: a run finished and another one checkpointed, not finished
@@ -288,12 +279,35 @@ def test_sweep_killed_midway_resumes_to_the_same_results(
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)  # the whole group: the workers too
-        _, err = proc.communicate()
-    assert proc.returncode == -signal.SIGKILL, f"not killed mid-way: {err}"
+        proc.communicate()
     state = _run_states(out)
+    finished = [r for r, s in state.items() if s == "finished"]
+    partial = [r for r, s in state.items() if s == "checkpointed"]
+    if proc.returncode != -signal.SIGKILL or not 0 < len(finished) < 4 or not partial:
+        return None
+    return state
+
+
+def test_sweep_killed_midway_resumes_to_the_same_results(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from cosim.sweep import LOCK, run_sweep
+
+    f = _write(tmp_path / "s.yaml", SWEEP)
+    ref = tmp_path / "ref"
+    assert run_sweep(f, ref, workers=0, progress=False).exit_code == 0
+    want = _results(ref)
+    assert len(want) == 4
+
+    out = tmp_path / "out"
+    for attempt in range(3):  # a loaded machine can miss the window: start again
+        state = _kill_sweep_midway(f, out, random.Random(7 + attempt).uniform(0.0, 0.3))
+        if state is not None:
+            break
+        shutil.rmtree(out, ignore_errors=True)
+    assert state is not None, "three sweeps in a row were not killed mid-way"
     finished = {r for r, s in state.items() if s == "finished"}
     partial = {r for r, s in state.items() if s == "checkpointed"}
-    assert 0 < len(finished) < 4 and partial, state
     for run_id in finished:  # a run that looks complete is complete
         _assert_same_outputs(out / run_id, want[run_id], leftover=_temporary_or_checkpoint)
     mtimes = {r: (out / r / "summary.json").stat().st_mtime_ns for r in finished}
