@@ -75,18 +75,17 @@ def greedy_matching(dist: np.ndarray) -> np.ndarray:
     """The landmark of every agent (``dist``: agent-to-landmark distances [D, L]) in the
     greedy matching: the closest pair of a free agent and a free landmark first, until
     agents or landmarks run out; agents left over take their nearest landmark. Ties go
-    to the lower (agent, landmark) index."""
+    to the lower (agent, landmark) index (``argmin``'s first, in row-major order)."""
     d, n_lm = dist.shape
     out = np.full(d, -1, dtype=np.intp)
-    free_lm = np.ones(n_lm, dtype=bool)
-    for flat in np.argsort(dist, axis=None, kind="stable"):
-        i, k = divmod(int(flat), n_lm)
-        if out[i] < 0 and free_lm[k]:
-            out[i], free_lm[k] = k, False
-            if not free_lm.any() or (out >= 0).all():
-                break
-    left = out < 0
-    out[left] = dist[left].argmin(axis=1)
+    left = np.array(dist, dtype=np.float64)
+    for _ in range(min(d, n_lm)):
+        i, k = divmod(int(left.argmin()), n_lm)
+        out[i] = k
+        left[i, :] = np.inf
+        left[:, k] = np.inf
+    rest = out < 0
+    out[rest] = dist[rest].argmin(axis=1)
     return out
 
 
@@ -104,7 +103,7 @@ def closest_claim(dist: np.ndarray, agent: int) -> int:
 def _positions_seen_by(state: np.ndarray, agent: int, n_agents: int, offset: int) -> np.ndarray:
     """Every agent's position relative to ``agent`` [D, 2], from its "others" offsets."""
     others = state[offset : offset + 2 * (n_agents - 1)].reshape(-1, 2)
-    return np.insert(others, agent, 0.0, axis=0)
+    return np.concatenate([others[:agent], np.zeros((1, 2)), others[agent:]])
 
 
 class ScriptedLearners(FixedPolicyLearners):
