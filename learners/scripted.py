@@ -55,6 +55,7 @@ __all__ = [
     "ScriptedLearners",
     "closest_claim",
     "greedy_matching",
+    "greedy_matchings",
     "move_onto",
     "nearest",
 ]
@@ -76,16 +77,22 @@ def greedy_matching(dist: np.ndarray) -> np.ndarray:
     greedy matching: the closest pair of a free agent and a free landmark first, until
     agents or landmarks run out; agents left over take their nearest landmark. Ties go
     to the lower (agent, landmark) index (``argmin``'s first, in row-major order)."""
-    d, n_lm = dist.shape
-    out = np.full(d, -1, dtype=np.intp)
+    return greedy_matchings(dist[None])[0]
+
+
+def greedy_matchings(dist: np.ndarray) -> np.ndarray:
+    """:func:`greedy_matching` of every matrix of a stack [B, D, L] at once: [B, D]."""
+    b, d, n_lm = dist.shape
+    out = np.full((b, d), -1, dtype=np.intp)
     left = np.array(dist, dtype=np.float64)
+    rows = np.arange(b)
     for _ in range(min(d, n_lm)):
-        i, k = divmod(int(left.argmin()), n_lm)
-        out[i] = k
-        left[i, :] = np.inf
-        left[:, k] = np.inf
+        i, k = np.divmod(left.reshape(b, -1).argmin(axis=1), n_lm)
+        out[rows, i] = k
+        left[rows, i, :] = np.inf
+        left[rows, :, k] = np.inf
     rest = out < 0
-    out[rest] = dist[rest].argmin(axis=1)
+    out[rest] = dist[rest].argmin(axis=-1)
     return out
 
 
@@ -150,24 +157,27 @@ class ScriptedLearners(FixedPolicyLearners):
             return [self._constant[:dim].copy() for dim in self.act_dims]
         cfg, out = self.cfg, []
         lo = cfg.landmark_offset
-        for i, (s, dim) in enumerate(zip(local_states, self.act_dims, strict=True)):
-            state = np.asarray(s, dtype=np.float64)
-            rel = state[lo : lo + 2 * cfg.n_landmarks].reshape(-1, 2)
-            target = self._target(i, state, rel)
+        states = [np.asarray(s, dtype=np.float64) for s in local_states]
+        rel = [s[lo : lo + 2 * cfg.n_landmarks].reshape(-1, 2) for s in states]
+        targets = self._targets(states, rel)
+        for target, dim in zip(targets, self.act_dims, strict=True):
             a = np.zeros(dim, dtype=np.float32)
             a[:2] = move_onto(target, cfg.gain)
             out.append(a)
         return out
 
-    def _target(self, agent: int, state: np.ndarray, rel: np.ndarray) -> np.ndarray:
-        """The landmark offset ``agent`` heads for (``rel``: landmarks relative to it)."""
-        policy = self.cfg.policy
+    def _targets(self, states: list[np.ndarray], rel: list[np.ndarray]) -> list[np.ndarray]:
+        """The landmark offset each agent heads for (``rel``: landmarks relative to it)."""
+        policy, n = self.cfg.policy, self.n_agents
         if policy == "own_landmark":
-            return rel[agent % self.cfg.n_landmarks]
+            return [r[i % self.cfg.n_landmarks] for i, r in enumerate(rel)]
         if policy == "nearest_landmark":
-            return nearest(rel)
-        pos = _positions_seen_by(state, agent, self.n_agents, self.cfg.others_offset)
-        dist = np.linalg.norm(pos[:, None, :] - rel[None, :, :], axis=2)
+            return [nearest(r) for r in rel]
+        off = self.cfg.others_offset
+        pos = np.stack([_positions_seen_by(s, i, n, off) for i, s in enumerate(states)])
+        lm = np.stack(rel)
+        dist = np.linalg.norm(pos[:, :, None, :] - lm[:, None, :, :], axis=3)  # [viewer, D, L]
         if policy == "closest_claim":
-            return rel[closest_claim(dist, agent)]
-        return rel[greedy_matching(dist)[agent]]
+            return [r[closest_claim(dist[i], i)] for i, r in enumerate(rel)]
+        mine = greedy_matchings(dist)[np.arange(n), np.arange(n)]  # each viewer's own match
+        return [r[k] for r, k in zip(rel, mine, strict=True)]

@@ -7,13 +7,21 @@ import itertools
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from cosim.configload import ConfigError
 from cosim.scenario import scenario_from_dict
 from cosim.tasks.spread import SpreadConfig, SpreadTask, agent_landmark_distances
 from learners import build_learners
 from learners.conformance import check_learners
-from learners.scripted import ScriptedConfig, closest_claim, greedy_matching, move_onto
+from learners.scripted import (
+    ScriptedConfig,
+    closest_claim,
+    greedy_matching,
+    greedy_matchings,
+    move_onto,
+)
 
 # A is the closest agent to both landmarks (0.1 from each); B, 0.5 to the right, to none.
 AGENTS = np.array([[0.0, 0.0], [0.5, 0.0]])
@@ -57,6 +65,34 @@ def test_greedy_matching_is_greedy_not_least_total() -> None:
     """The closest pair first, even where a trade would cost less in total (agent 0 to
     landmark 1 and agent 1 to landmark 0: 3.1 against 11)."""
     assert greedy_matching(np.array([[1.0, 2.0], [1.1, 10.0]])).tolist() == [0, 1]
+
+
+def _greedy_by_sorted_pairs(dist: np.ndarray) -> list[int]:
+    """The greedy matching spelled out: every pair in order of distance (ties by index)."""
+    d, n = dist.shape
+    out = [-1] * d
+    free = set(range(n))
+    for flat in np.argsort(dist, axis=None, kind="stable"):
+        i, k = divmod(int(flat), n)
+        if out[i] < 0 and k in free:
+            out[i] = k
+            free.discard(k)
+    return [k if k >= 0 else int(dist[i].argmin()) for i, k in enumerate(out)]
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.integers(1, 6),
+    st.integers(1, 6),
+    st.integers(1, 4),
+    st.integers(0, 2**31 - 1),
+)
+def test_a_stack_of_matchings_is_each_matching(d: int, n: int, b: int, seed: int) -> None:
+    """Coarse distances (many ties), more or fewer agents than landmarks: the stacked
+    matching is the sorted-pairs one of every matrix."""
+    dist = np.random.default_rng(seed).integers(0, 4, size=(b, d, n)).astype(np.float64)
+    got = greedy_matchings(dist)
+    assert [g.tolist() for g in got] == [_greedy_by_sorted_pairs(m) for m in dist]
 
 
 def test_greedy_matching_is_optimal_where_greed_is() -> None:
