@@ -104,21 +104,16 @@ def _score(
         task.close()
 
 
-def _landmark_policy(task_cfg: Any, policy: str) -> tuple[Any, Any] | None:
-    """(task, scripted ``policy`` config) for a spread task, else None. The task's local
-    state gains the components the policy reads where it lacks them (a fixed policy's
-    reward does not depend on what else the agents observe)."""
-    from cosim.tasks.spread import AUTHORS_LAYOUT, SpreadConfig
+def _landmark_policy(task_cfg: Any, policy: str) -> tuple[Any, Any]:
+    """(task, scripted ``policy`` config) for a spread task. The task's local state gains
+    the components the policy reads where it lacks them (a fixed policy's reward does not
+    depend on what else the agents observe)."""
+    from cosim.tasks.spread import AUTHORS_LAYOUT
     from learners.config import MATCHING_POLICIES, ScriptedConfig
 
-    if not isinstance(task_cfg, SpreadConfig):
-        return None
-    matching = policy in MATCHING_POLICIES
-    if matching and task_cfg.n_agents < 2:
-        return None
     if task_cfg.column_of("landmarks") is None:
         task_cfg = dataclasses.replace(task_cfg, observation=AUTHORS_LAYOUT + task_cfg.observation)
-    if matching and task_cfg.column_of("others") is None:
+    if policy in MATCHING_POLICIES and task_cfg.column_of("others") is None:
         task_cfg = dataclasses.replace(task_cfg, observation=(*task_cfg.observation, "others"))
     cfg = ScriptedConfig(
         policy=policy,
@@ -155,6 +150,7 @@ def _act_dim(task_cfg: Any) -> int:
 
 def baseline_configs(task_cfg: Any) -> dict[str, tuple[Any, Any]]:
     """label -> (task config, learner config) of the fixed baselines of a task."""
+    from cosim.tasks.spread import SpreadConfig
     from learners import RandomConfig
     from learners.config import ScriptedConfig
 
@@ -164,15 +160,12 @@ def baseline_configs(task_cfg: Any) -> dict[str, tuple[Any, Any]]:
         "random": (task_cfg, RandomConfig()),
         "stand still": (task_cfg, ScriptedConfig(policy="constant", action=still)),
     }
-    greedy = _landmark_policy(task_cfg, "nearest_landmark")
-    own = _landmark_policy(task_cfg, "own_landmark")
-    match = _landmark_policy(task_cfg, "greedy_match")
-    if greedy is not None:
-        out["nearest landmark"] = greedy
-    if own is not None and task_cfg.n_agents > 1:  # an assignment needs several agents
-        out["own landmark"] = own
-    if match is not None:
-        out["greedy match"] = match
+    if not isinstance(task_cfg, SpreadConfig):
+        return out
+    out["nearest landmark"] = _landmark_policy(task_cfg, "nearest_landmark")
+    if task_cfg.n_agents > 1:  # an assignment, fixed or by the state, needs several agents
+        out["own landmark"] = _landmark_policy(task_cfg, "own_landmark")
+        out["greedy match"] = _landmark_policy(task_cfg, "greedy_match")
     return out
 
 

@@ -113,9 +113,7 @@ class ReferenceUpdate:
     def replay_batch(self, i: int, rows: Tensor | None = None) -> Batch:
         """Agent i's replay rows ``rows`` (indices; None: all stored rows) as a batch."""
         ln = self.ln
-        data = ln.replay.agent_rows(i)
-        if rows is not None:
-            data = data[rows]
+        data = ln.replay.agent_rows(i, None if rows is None else rows.cpu().numpy())
         sd, ad = ln.state_dim, ln.action_dim
         return Batch(
             s=data[:, :sd],

@@ -13,7 +13,7 @@ Rows are matched by a 128-bit BLAKE2 digest of their bytes (own columns zeroed),
 content-addressed stores are: two different rows would have to share a digest for a
 replay to return a wrong one (odds of about 1e-27 for a million rows). Slot 0 is a row of
 zeros that unfilled ring entries point to, so they read as zeros. At D = 8 the pool holds
-about a seventh of the rows the agents' rings refer to, and a state dict keeps the same.
+about an eighth of the rows the agents' rings refer to, and a state dict keeps the same.
 """
 
 from __future__ import annotations
@@ -224,9 +224,14 @@ class BatchedReplay:
         flat = (idx + np.arange(self.n_agents)[:, None] * self.capacity).reshape(-1)
         return self.gather_flat(flat).view(*idx.shape, self.width + 1)
 
-    def agent_rows(self, agent: int) -> Tensor:
-        """``agent``'s filled rows in ring order (the order they sit in, not of arrival)."""
-        return self.gather_flat(agent * self.capacity + np.arange(self.size[agent]))
+    def agent_rows(self, agent: int, positions: np.ndarray | None = None) -> Tensor:
+        """``agent``'s filled rows in ring order (the order they sit in, not of arrival), or
+        only those at ring ``positions``."""
+        size = self.size[agent]
+        where = np.arange(size) if positions is None else np.asarray(positions, np.int64)
+        if where.size and not 0 <= where.min() <= where.max() < size:
+            raise IndexError(f"positions: must lie in [0, {size})")
+        return self.gather_flat(agent * self.capacity + where)
 
     def stack(self) -> Tensor:
         """The full ``[agent, capacity, width+1]`` stack, zeros where a ring is unfilled (what

@@ -195,6 +195,11 @@ def test_the_pool_grows_and_gathers_what_was_stored() -> None:
     np.testing.assert_array_equal(got[1, :, :6], rows[[2000, 4999, 2005]])
     assert not got[..., 6].any()  # the zero column
     np.testing.assert_array_equal(rb.agent_rows(1).numpy()[:, :6], rows[2000:])
+    np.testing.assert_array_equal(
+        rb.agent_rows(1, np.array([7, 0])).numpy()[:, :6], rows[[2007, 2000]]
+    )
+    with pytest.raises(IndexError, match=r"^positions: "):
+        rb.agent_rows(1, np.array([3000]))
 
 
 def test_a_copied_replay_writes_into_its_own_pool() -> None:
