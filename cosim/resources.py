@@ -148,8 +148,9 @@ def _learning_needs(sc: Scenario) -> list[Need]:
     actor = getattr(sc.learner, "actor", None)
     if critic is not None and actor is not None:
         c_params = _mlp_params(obs + act, tuple(critic.hidden), 1)
+        entity = getattr(actor, "kind", "mlp") == "entity"
         a_params = sum(
-            _mlp_params(o, tuple(actor.hidden), a)
+            actor.entity_params(a) if entity else _mlp_params(o, tuple(actor.hidden), a)
             for o, a in zip(spec.obs_dims, spec.act_dims, strict=True)
         )
         # per agent: critic and target with two Adam moments; every agent's actor (its own
@@ -157,6 +158,9 @@ def _learning_needs(sc: Scenario) -> list[Need]:
         per_agent = 4 * c_params + 4 * a_params + 2 * a_params
         batch = getattr(sc.learner, "batch_size", 128)
         activations = 12 * batch * (obs + act + sum(critic.hidden)) * n
+        if entity:  # every tower's tokens (about 2 D^2 towers), a few buffers of each
+            tokens = 1 + sum(c for _, c in actor.set_pairs)
+            activations += 2 * n * n * batch * tokens * 8 * actor.width
         needs.append(
             Need(
                 many or "learner.critic.hidden",

@@ -217,6 +217,7 @@ def scenario_from_dict(data: Any) -> Scenario:
     _check_network(base.network, traffic)
     _check_implemented(base.network, task, learner)
     _check_scripted(task, learner)
+    _check_entity_actor(task, learner)
     _check_engine(base, traffic)
     if task is not None:
         task_n = getattr(task, "n_agents", None)
@@ -269,6 +270,23 @@ def _check_engine(base: Scenario, traffic: TrafficConfig | None) -> None:
     )
     if reason is not None:
         raise ConfigError("network.engine", f"the compiled engine cannot run {reason}")
+
+
+def _check_entity_actor(task: Any, learner: Any) -> None:
+    """An entity actor's sets of points lie inside the spread task's local state (other
+    tasks: the learner checks the sizes when it is built)."""
+    from cosim.tasks.spread import SpreadConfig
+
+    actor = getattr(learner, "actor", None)
+    if getattr(actor, "kind", "mlp") != "entity" or not isinstance(task, SpreadConfig):
+        return
+    end = max(o + 2 * c for o, c in actor.set_pairs)
+    if end > task.obs_dim():
+        raise ConfigError(
+            "learner.actor.sets",
+            f"the last set ends at column {end}, beyond task.observation's "
+            f"{task.obs_dim()} numbers",
+        )
 
 
 def _check_scripted(task: Any, learner: Any) -> None:

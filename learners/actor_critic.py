@@ -36,6 +36,7 @@ from torch import Tensor
 
 from .base import Learners, derive_seed
 from .config import ActorCriticConfig
+from .entity import EntityLayout, EntityPass
 from .nets import MlpLayout, MlpPass
 from .noise import Exploration
 from .optim import make_optimizer
@@ -61,7 +62,19 @@ class ActorCriticLearners(Learners):
         super().__init__(cfg, obs_dims, act_dims, seed)
         d, dev, b = self.n_agents, self.device, cfg.batch_size
         obs, act = self.obs_dims, self.act_dims
-        self.actor_layout = MlpLayout((self.max_obs, *cfg.actor.hidden, self.max_act))
+        self.entity_actor = cfg.actor.kind == "entity"
+        self.actor_layout: MlpLayout | EntityLayout
+        if self.entity_actor:
+            a = cfg.actor
+            self.actor_layout = EntityLayout(a.set_pairs, a.width, a.layers, a.heads, self.max_act)
+            short = [o for o in obs if o < self.actor_layout.n_inputs]
+            if short:
+                raise ValueError(
+                    f"actor.sets: the last set ends at column {self.actor_layout.n_inputs}, "
+                    f"beyond a local state of {min(short)} numbers"
+                )
+        else:
+            self.actor_layout = MlpLayout((self.max_obs, *cfg.actor.hidden, self.max_act))
         if self.GLOBAL_CRITIC:
             cols = cfg.critic_state_columns
             self.critic_state_cols = tuple(range(self.state_dim)) if cols is None else cols
@@ -82,13 +95,13 @@ class ActorCriticLearners(Learners):
         self.critic_opt = make_optimizer(cfg.optimizer, self.critics[0])
         self.noise = Exploration(cfg.exploration, (d, self.max_act))
         self.real_index = [
-            self.actor_layout.real_index(o, a).to(dev) for o, a in zip(obs, act, strict=True)
+            self._actor_real_index(o, a).to(dev) for o, a in zip(obs, act, strict=True)
         ]
         # agents whose policy fills the padded row exactly (all of them when sizes agree)
         whole = torch.arange(self.actor_layout.n_params)
         self._unpadded = [torch.equal(ix.cpu(), whole) for ix in self.real_index]
         # acting: every agent's own current tower on its own local state, one pass
-        self._act_pass = MlpPass(self.actor_layout, self.own, 1, cfg.actor.activation, "tanh")
+        self._act_pass = self._actor_pass_of(self.own, 1)
         self._act_x = np.zeros((d, 1, self.max_obs + 1), dtype=np.float32)
         self._act_x[..., -1] = 1.0
         self.train_calls = 0
@@ -105,13 +118,10 @@ class ActorCriticLearners(Learners):
         self.scratch[self._zero + 1] = 1.0
         self._batch = self.scratch[: self._tower_base].view(d, b, row)
         self._tower_w = torch.empty(n_towers, self.actor_layout.n_params, device=dev)
-        act_fn, cact = cfg.actor.activation, cfg.critic.activation
-        self._tower_pass = MlpPass(
-            self.actor_layout,
+        cact = cfg.critic.activation
+        self._tower_pass = self._actor_pass_of(
             self._tower_w,
             b,
-            act_fn,
-            "tanh",
             n_back=d,
             grads=self.actor_opt.grad,
             out=self.scratch[self._tower_base : self._zero].view(n_towers, b, amax),
@@ -162,6 +172,19 @@ class ActorCriticLearners(Learners):
         self._host = self.device.type == "cpu"
 
     # ----------------------------------------------------------------- construction
+    def _actor_real_index(self, obs: int, act: int) -> Tensor:
+        layout = self.actor_layout
+        if isinstance(layout, EntityLayout):
+            return layout.real_index(act)
+        return layout.real_index(obs, act)
+
+    def _actor_pass_of(self, weights: Tensor, batch: int, **kw: Any) -> MlpPass | EntityPass:
+        """The pass that runs the actor rows ``weights`` on batches of ``batch`` states."""
+        layout = self.actor_layout
+        if isinstance(layout, EntityLayout):
+            return EntityPass(layout, weights, batch, self.max_obs, **kw)
+        return MlpPass(layout, weights, batch, self.cfg.actor.activation, "tanh", **kw)
+
     def _init_params(self, critic_in: list[int]) -> None:
         """Draw all networks from the run's init stream, on the CPU, then move them."""
         cfg, d = self.cfg, self.n_agents
@@ -169,6 +192,8 @@ class ActorCriticLearners(Learners):
         al, cl = self.actor_layout, self.critic_layout
 
         def actor_row(j: int) -> Tensor:
+            if isinstance(al, EntityLayout):
+                return al.init(gen, self.act_dims[j], cfg.actor.out_init)
             return al.init(
                 gen, self.obs_dims[j], self.act_dims[j], cfg.actor.init, cfg.actor.out_init
             )

@@ -66,6 +66,49 @@ class NetConfig(ConfigBase):
         doc="if > 0, output-layer weights ~ uniform(+-out_init) (actor: 0.01); 0 keeps init",
         ge=0.0,
     )
+    kind: str = param(
+        "mlp",
+        doc="mlp (the paper's: hidden, activation, init) or entity (actors only: attention "
+        "over the sets of 2-D points of the local state; sets, width, layers, heads)",
+        choices=("mlp", "entity"),
+    )
+    sets: tuple[int, ...] = param(
+        (),
+        doc="entity: (first column, number of points) pairs, one per set of 2-D points in "
+        "the local state, e.g. [0, 8, 16, 7] for 8 landmarks then 7 other agents",
+        ge=0,
+    )
+    width: int = param(32, doc="entity: token width", gt=0)
+    layers: int = param(
+        2, doc="entity: transformer layers (the last is read at the agent's token)", ge=1
+    )
+    heads: int = param(4, doc="entity: attention heads (dividing width)", gt=0)
+
+    def _check(self) -> None:
+        if self.kind != "entity":
+            if self.sets:
+                raise FieldError("sets", "only an entity network reads sets")
+            return
+        if not self.sets or len(self.sets) % 2:
+            raise FieldError("sets", f"needs (first column, points) pairs, got {list(self.sets)}")
+        if any(c == 0 for c in self.sets[1::2]):
+            raise FieldError("sets", f"every set needs >= 1 point, got {list(self.sets)}")
+        if self.width % self.heads:
+            raise FieldError("heads", f"must divide width ({self.width}), got {self.heads}")
+
+    @property
+    def set_pairs(self) -> tuple[tuple[int, int], ...]:
+        """``sets`` as ``((first column, points), ...)``."""
+        return tuple(zip(self.sets[0::2], self.sets[1::2], strict=True))
+
+    def entity_params(self, n_out: int) -> int:
+        """Parameters of an entity actor with ``n_out`` actions (``EntityLayout.n_params``,
+        counted without torch): per set an embedding of (x, y, x^2 + y^2), the agent's
+        token, per layer two layer norms, attention (qkv without a key bias, projection)
+        and a feed-forward of twice the width, a last layer norm and the head."""
+        w = self.width
+        per_layer = 8 * w * w + 10 * w
+        return len(self.set_pairs) * 4 * w + 3 * w + self.layers * per_layer + (w + 1) * n_out
 
 
 def _actor_net() -> NetConfig:
@@ -244,6 +287,8 @@ class ActorCriticConfig(LearnerConfig):
         if len(self.gamma_ramp) != 2 or self.gamma_ramp[0] > self.gamma_ramp[1]:
             got = list(self.gamma_ramp)
             raise FieldError("gamma_ramp", f"must be [first, last] with first <= last, got {got}")
+        if self.critic.kind != "mlp":
+            raise FieldError("critic.kind", f"the critic is an mlp, got {self.critic.kind!r}")
         cols = self.critic_state_columns
         if cols is not None:
             if not cols:

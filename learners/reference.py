@@ -28,6 +28,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
+from .entity import EntityLayout
 from .nets import MlpLayout
 from .schedules import actor_lr, critic_lr, discount
 
@@ -88,11 +89,17 @@ class ReferenceUpdate:
         x = s[:, ln.obs_offsets[j] : ln.obs_offsets[j] + ln.obs_dims[j]]
         return F.pad(x, (0, ln.max_obs - ln.obs_dims[j]))
 
+    def pre_tanh(self, row: Tensor, s: Tensor, j: int) -> Tensor:
+        """The actor ``row``'s output before tanh for agent j's observation in ``s``."""
+        ln, layout = self.ln, self.ln.actor_layout
+        x = self.local(s, j)
+        if isinstance(layout, EntityLayout):
+            return layout.pre_tanh(row.unsqueeze(0), x.unsqueeze(0))[0]
+        return mlp(layout, row, x, ln.cfg.actor.activation, None)
+
     def tower(self, row: Tensor, s: Tensor, j: int) -> Tensor:
         """The action the actor ``row`` takes for agent j's observation in ``s``."""
-        ln = self.ln
-        act = mlp(ln.actor_layout, row, self.local(s, j), ln.cfg.actor.activation, "tanh")
-        return act[:, : ln.act_dims[j]]
+        return torch.tanh(self.pre_tanh(row, s, j))[:, : self.ln.act_dims[j]]
 
     def q(self, row: Tensor, s: Tensor, a: Tensor, i: int) -> Tensor:
         """Agent i's critic ``row`` at (state, action): the global state's critic columns and
@@ -166,7 +173,7 @@ class ReferenceUpdate:
         loss = -self.q(critic_row, b.s, joint, i).mean()
         c = ln.cfg.actor_preact_reg
         if c > 0:  # c * mean of the squared pre-tanh outputs over the batch and own actions
-            pre = mlp(ln.actor_layout, phi, self.local(b.s, i), ln.cfg.actor.activation, None)
+            pre = self.pre_tanh(phi, b.s, i)
             loss = loss + c * pre[:, : ln.act_dims[i]].square().mean()
         return loss
 

@@ -12,57 +12,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from learner_batches import KINDS, make
 
 from learners import (
-    ActorCriticLearners,
-    DdpgConfig,
     MaddpgConfig,
-    NetConfig,
     OptimizerConfig,
     ThreeDpgConfig,
-    build_learners,
 )
 from learners.reference import PlainLoop, ReferenceUpdate
-
-B = 8
-
-
-def tiny(cls: type, **kw: object) -> object:
-    base = dict(
-        actor=NetConfig(hidden=(5,), out_init=0.0, init="torch_default"),
-        critic=NetConfig(hidden=(7, 4)),
-        batch_size=B,
-        learning_starts=B,
-        replay_capacity=B,
-        tau=0.3,
-        gamma=0.9,
-        optimizer=OptimizerConfig(schedule="constant", actor_lr=0.05, critic_lr=0.05),
-    )
-    base.update(kw)
-    return cls(**base)
-
-
-def make(
-    cls: type, obs: list[int], act: list[int], seed: int = 0, fill: bool = True, **kw: object
-) -> ActorCriticLearners:
-    learners = build_learners(tiny(cls, **kw), obs, act, seed)
-    assert isinstance(learners, ActorCriticLearners)
-    if fill:
-        rng = np.random.default_rng(seed + 100)
-        s, a = sum(obs), sum(act)
-        for i in range(len(obs)):
-            learners.store(
-                i,
-                rng.normal(size=(B, s)),
-                rng.uniform(-1, 1, size=(B, a)),
-                rng.normal(size=B),
-                rng.normal(size=(B, s)),
-                terminal=np.arange(B) % 3 == 2,  # every third tuple ends its episode
-            )
-    return learners
-
-
-KINDS = {"3dpg": ThreeDpgConfig, "maddpg": MaddpgConfig, "ddpg": DdpgConfig}
 
 
 @pytest.mark.parametrize("kind", list(KINDS))
