@@ -146,6 +146,14 @@ def cmd_bench(args: argparse.Namespace) -> int:
     threads = _counts(args.threads, "--threads") if args.threads else [None]
     if args.what != "step" and args.slots_per_step != "1":
         raise ConfigError("--slots-per-step", f"is for `bench step`, not `bench {args.what}`")
+    if args.what == "actor":
+        from learners.bench import actor_bench
+
+        for n, t in itertools.product(agents, threads):
+            if n < 2:
+                raise ConfigError("--agents", f"the actor bench needs >= 2 agents, got {n}")
+            print(json.dumps(actor_bench(n, steps=args.steps, threads=t)), flush=True)
+        return 0
     if args.what == "step":
         from cosim.bench import bench_step
 
@@ -336,8 +344,9 @@ def parser() -> argparse.ArgumentParser:
     sp = sub.add_parser("bench", help="print speed figures as JSON lines")
     sp.add_argument(
         "what",
-        choices=("network", "train", "memory", "step"),
-        help="step: a learning step's non-training work against its training, per --agents",
+        choices=("network", "train", "memory", "step", "actor"),
+        help="step: a learning step's non-training work against its training, per --agents; "
+        "actor: the entity actor's training step against the MLP actor's",
     )
     sp.add_argument("--quick", action="store_true", help="shorter network and memory cases")
     sp.add_argument(

@@ -26,7 +26,7 @@ import torch
 from .reference import PlainLoop
 from .three_dpg import ThreeDpgConfig
 
-__all__ = ["bf16_hardware", "cpu_model", "train_bench"]
+__all__ = ["actor_bench", "bf16_hardware", "cpu_model", "train_bench"]
 
 
 def _time_chunk(fn: Any, n: int) -> float:
@@ -163,6 +163,81 @@ def train_bench(
         out["baseline_ms_per_step_min"] = min(t_plain)
         out["speedup"] = out["baseline_ms_per_step"] / out["ms_per_step"]
     return out
+
+
+def actor_bench(
+    n_agents: int = 8,
+    steps: int = 100,
+    warmup: int = 10,
+    *,
+    chunk: int = 10,
+    width: int = 16,
+    layers: int = 2,
+    heads: int = 4,
+    threads: int | None = None,
+    seed: int = 0,
+) -> dict[str, Any]:
+    """Time the 3DPG training step with entity actors against the same step with the
+    paper's 64-8 MLP actors, on the split study's shapes: D agents observing D landmarks
+    and the D - 1 others (``4D - 2`` numbers, the sets ``[0, D, 2D, D - 1]``), critic GELU
+    256-64, batch 64. Alternating chunks of ``chunk`` steps, as :func:`train_bench`;
+    ``ms_per_step`` are the medians."""
+    if threads is not None:
+        torch.set_num_threads(threads)
+    from . import build_learners
+    from .config import NetConfig
+
+    d = n_agents
+    obs, act = [4 * d - 2] * d, [2] * d
+    entity = NetConfig(
+        kind="entity",
+        sets=(0, d, 2 * d, d - 1),
+        width=width,
+        layers=layers,
+        heads=heads,
+        out_init=0.01,
+    )
+    base = ThreeDpgConfig(
+        critic=NetConfig(hidden=(256, 64)), batch_size=64, learning_starts=64, tau=0.05
+    )
+    sides = {
+        "mlp": build_learners(base, obs, act, seed),
+        "entity": build_learners(dataclasses.replace(base, actor=entity), obs, act, seed),
+    }
+    rng = np.random.default_rng(seed)
+    rows, s_dim = 2000, sum(obs)
+    data = [
+        (
+            rng.normal(size=(rows, s_dim)),
+            rng.uniform(-1, 1, size=(rows, 2 * d)),
+            rng.normal(size=rows),
+            rng.normal(size=(rows, s_dim)),
+        )
+        for _ in range(d)
+    ]
+    for ln in sides.values():
+        for i, (s, a, r, s2) in enumerate(data):
+            ln.store(i, s, a, r, s2)
+        for _ in range(warmup):
+            ln.train_step()
+    times: dict[str, list[float]] = {k: [] for k in sides}
+    for _ in range(max(1, steps // chunk)):
+        for k, ln in sides.items():
+            times[k].append(_time_chunk(ln.train_step, chunk))
+    ms = {k: statistics.median(v) for k, v in times.items()}
+    return {
+        "case": f"3dpg D={d} obs={4 * d - 2} critic=256-64 batch=64 entity actor "
+        f"width={width} layers={layers} heads={heads} against mlp 64-8 "
+        f"torch_threads={torch.get_num_threads()}",
+        "agents": d,
+        "entity_ms_per_step": ms["entity"],
+        "mlp_ms_per_step": ms["mlp"],
+        "ratio_to_mlp_actor": ms["entity"] / ms["mlp"],
+        "entity_policy_params": sides["entity"].n_policy_params(0),
+        "mlp_policy_params": sides["mlp"].n_policy_params(0),
+        "steps": len(times["mlp"]) * chunk,
+        "cpu": cpu_model(),
+    }
 
 
 if __name__ == "__main__":

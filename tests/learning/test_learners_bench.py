@@ -124,3 +124,17 @@ def test_bench_line_has_the_activation_figure() -> None:
     assert out["ratio_to_floor_with_activations"] == out["ms_per_step"] / (
         out["matmul_floor_ms_per_step"] + out["activation_ms_per_step"]
     )
+
+
+def test_actor_bench_times_both_actor_kinds_on_the_split_shapes() -> None:
+    from learners.bench import actor_bench
+
+    out = actor_bench(3, steps=2, warmup=1, chunk=1, width=8, heads=2)
+    assert out["steps"] == 2 and "D=3 obs=10" in out["case"]
+    assert out["ratio_to_mlp_actor"] == out["entity_ms_per_step"] / out["mlp_ms_per_step"]
+    # 64-8 MLP on 10 inputs with 2 actions; the entity actor's size does not depend on D
+    assert out["mlp_policy_params"] == 10 * 64 + 64 + 64 * 8 + 8 + 8 * 2 + 2
+    assert (
+        out["entity_policy_params"]
+        == actor_bench(2, steps=1, warmup=1, chunk=1, width=8, heads=2)["entity_policy_params"]
+    )
