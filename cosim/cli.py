@@ -149,9 +149,9 @@ def cmd_bench(args: argparse.Namespace) -> int:
     if args.what == "actor":
         from learners.bench import actor_bench
 
+        if min(agents) < 2:
+            raise ConfigError("--agents", f"the actor bench needs >= 2 agents, got {min(agents)}")
         for n, t in itertools.product(agents, threads):
-            if n < 2:
-                raise ConfigError("--agents", f"the actor bench needs >= 2 agents, got {n}")
             print(json.dumps(actor_bench(n, steps=args.steps, threads=t)), flush=True)
         return 0
     if args.what == "step":

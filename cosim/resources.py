@@ -158,9 +158,6 @@ def _learning_needs(sc: Scenario) -> list[Need]:
         per_agent = 4 * c_params + 4 * a_params + 2 * a_params
         batch = getattr(sc.learner, "batch_size", 128)
         activations = 12 * batch * (obs + act + sum(critic.hidden)) * n
-        if entity:  # every tower's tokens (about 2 D^2 towers), a few buffers of each
-            tokens = 1 + sum(c for _, c in actor.set_pairs)
-            activations += 2 * n * n * batch * tokens * 8 * actor.width
         needs.append(
             Need(
                 many or "learner.critic.hidden",
@@ -168,6 +165,20 @@ def _learning_needs(sc: Scenario) -> list[Need]:
                 4 * (n * per_agent + activations),
             )
         )
+        if entity:
+            # the actor towers a step evaluates (learners/actor_critic.py _plan_towers):
+            # 3DPG its own, its copies and the target joint actor; MADDPG its own and the
+            # target joint actor; DDPG its own and its target. Each holds its tokens in
+            # about 14 buffers of the width at the forward pass's peak (measured at D = 8).
+            towers = {"3dpg": 2 * n * n, "maddpg": n + n * n}.get(sc.learner.KIND, 2 * n)
+            tokens = 1 + sum(c for _, c in actor.set_pairs)
+            needs.append(
+                Need(
+                    many or "learner.actor.width",
+                    "the entity actors' activations",
+                    4 * towers * batch * tokens * 14 * actor.width,
+                )
+            )
     return needs
 
 

@@ -230,6 +230,7 @@ def actor_bench(
         f"width={width} layers={layers} heads={heads} against mlp 64-8 "
         f"torch_threads={torch.get_num_threads()}",
         "agents": d,
+        "threads": torch.get_num_threads(),
         "entity_ms_per_step": ms["entity"],
         "mlp_ms_per_step": ms["mlp"],
         "ratio_to_mlp_actor": ms["entity"] / ms["mlp"],

@@ -147,9 +147,23 @@ def test_policy_vectors_hold_every_parameter_but_the_padded_actions() -> None:
     vec = ln.policy_params(0)
     ln.set_peer_policy(2, 0, vec * 0.5)
     assert np.allclose(ln.peer_policy(2, 0), vec * 0.5)
-    # the padded action column of agent 0's copy stays zero, so it acts with one action
-    a = ln.act([np.zeros(6, np.float32)] * 3, explore=False)
-    assert [len(v) for v in a] == [1, 2, 2]
+    # agent 0's padded action column stays zero in every row, online, target and copies,
+    # through training
+    rng = np.random.default_rng(0)
+    for i in range(3):
+        ln.store(
+            i,
+            rng.normal(size=(16, 18)),
+            rng.uniform(-1, 1, (16, 5)),
+            rng.normal(size=16),
+            rng.normal(size=(16, 18)),
+        )
+    for _ in range(3):
+        ln.train_step()
+    pad = sorted(set(range(layout.n_params)) - set(ln.real_index[0].tolist()))
+    assert len(pad) == layout.width + 1
+    assert torch.count_nonzero(ln.actors[:, :, 0][..., pad]) == 0
+    assert torch.count_nonzero(ln.actors[:, :, 1][..., pad]) > 0  # agent 1 uses that column
 
 
 def test_entity_learners_pass_the_learner_conformance_checks() -> None:
@@ -197,6 +211,24 @@ def test_a_scenario_with_sets_beyond_the_task_observation_is_refused() -> None:
         ["learner.actor={kind: entity, sets: [0, 4, 8, 3], width: 8, heads: 2}"],
     )
     assert ok.learner.actor.set_pairs == ((0, 4), (8, 3))
+
+
+def test_the_memory_estimate_counts_the_entity_actors_towers() -> None:
+    from cosim.resources import memory_needs
+    from cosim.scenario import load_scenario
+
+    path = "scenarios/tiny/multihop_split_d4.yaml"
+    actor = "learner.actor={kind: entity, sets: [0, 4, 8, 3], width: 32}"
+    needs = {n.what: n for n in memory_needs(load_scenario(path, [actor]))}
+    entity = needs["the entity actors' activations"]
+    assert entity.key == "learner.actor.width"
+    # 3DPG: 2 D^2 towers of batch 16, 8 tokens, 14 buffers of width 32, float32
+    assert entity.nbytes == 4 * (2 * 16) * 16 * 8 * 14 * 32
+    maddpg = load_scenario(path, [actor, "learner.kind=maddpg"])
+    m = {n.what: n for n in memory_needs(maddpg)}["the entity actors' activations"]
+    assert m.nbytes == entity.nbytes * (4 + 16) // 32
+    plain = {n.what for n in memory_needs(load_scenario(path))}
+    assert "the entity actors' activations" not in plain
 
 
 def test_a_tiny_run_with_entity_actors_trains_and_repeats(tmp_path) -> None:

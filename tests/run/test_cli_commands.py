@@ -207,5 +207,6 @@ def test_bench_refuses_bad_counts(tmp_path: Path) -> None:
     assert_user_error(proc, "--slots-per-step: must be positive integers")
     proc = cosim("bench", "train", "--slots-per-step", "8", cwd=tmp_path)
     assert_user_error(proc, "--slots-per-step: is for `bench step`")
-    proc = cosim("bench", "actor", "--agents", "1", cwd=tmp_path)
+    proc = cosim("bench", "actor", "--agents", "2,1", cwd=tmp_path)
     assert_user_error(proc, "--agents: the actor bench needs >= 2 agents, got 1")
+    assert proc.stdout == ""  # refused before any case ran
