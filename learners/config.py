@@ -90,7 +90,11 @@ class NetConfig(ConfigBase):
                 raise FieldError("sets", "only an entity network reads sets")
             return
         if not self.sets or len(self.sets) % 2:
-            raise FieldError("sets", f"needs (first column, points) pairs, got {list(self.sets)}")
+            raise FieldError(
+                "sets",
+                "an entity network (actors only) needs (first column, points) pairs, "
+                f"got {list(self.sets)}",
+            )
         if any(c == 0 for c in self.sets[1::2]):
             raise FieldError("sets", f"every set needs >= 1 point, got {list(self.sets)}")
         if self.width % self.heads:
