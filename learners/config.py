@@ -88,6 +88,10 @@ class NetConfig(ConfigBase):
         if self.kind != "entity":
             if self.sets:
                 raise FieldError("sets", "only an entity network reads sets")
+            defaults = {f.name: f.default for f in dataclasses.fields(self)}
+            for name in ("width", "layers", "heads"):
+                if getattr(self, name) != defaults[name]:
+                    raise FieldError(name, f"only an entity network reads {name}")
             return
         if not self.sets or len(self.sets) % 2:
             raise FieldError(

@@ -181,6 +181,8 @@ def test_entity_learners_pass_the_learner_conformance_checks() -> None:
         (dict(kind="entity", sets=(0, 0)), "sets", ">= 1 point"),
         (dict(kind="entity", sets=(0, 2), width=6, heads=4), "heads", "divide"),
         (dict(sets=(0, 2)), "sets", "only an entity"),
+        (dict(width=16), "width", "only an entity"),
+        (dict(heads=2), "heads", "only an entity"),
     ],
 )
 def test_bad_entity_configs_name_the_field(net: dict, field: str, words: str) -> None:
