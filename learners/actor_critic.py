@@ -62,9 +62,8 @@ class ActorCriticLearners(Learners):
         super().__init__(cfg, obs_dims, act_dims, seed)
         d, dev, b = self.n_agents, self.device, cfg.batch_size
         obs, act = self.obs_dims, self.act_dims
-        self.entity_actor = cfg.actor.kind == "entity"
         self.actor_layout: MlpLayout | EntityLayout
-        if self.entity_actor:
+        if cfg.actor.kind == "entity":
             a = cfg.actor
             self.actor_layout = EntityLayout(a.set_pairs, a.width, a.layers, a.heads, self.max_act)
             short = [o for o in obs if o < self.actor_layout.n_inputs]

@@ -214,11 +214,6 @@ class EntityPass:
         out: Tensor | None = None,
         keep_pre: bool = False,
     ) -> None:
-        if layout.n_inputs > n_inputs:
-            raise ValueError(
-                f"sets: the last set ends at column {layout.n_inputs}, beyond the "
-                f"{n_inputs} numbers of the local state"
-            )
         t, dev = weights.shape[0], weights.device
         self.layout, self.weights, self.n_back, self.grads = layout, weights, n_back, grads
         self.x = torch.empty(t, batch, n_inputs + 1, device=dev)

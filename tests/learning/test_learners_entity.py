@@ -113,7 +113,7 @@ def test_the_pass_backward_is_autograd_of_its_forward_with_the_penalty() -> None
 @pytest.mark.parametrize(("obs", "act"), [([6, 6], [2, 2]), ([6, 7, 6], [1, 2, 2])])
 def test_gradients_match_the_plain_reference(kind: str, obs: list[int], act: list[int]) -> None:
     ln = make(KINDS[kind], obs, act, actor=entity_net(), actor_preact_reg=0.2)
-    assert ln.entity_actor
+    assert isinstance(ln.actor_layout, EntityLayout)
     ref = ReferenceUpdate(ln, kind)
     actors, critics = ln.actors.clone(), ln.critics.clone()
     ln.train_step()
@@ -139,7 +139,7 @@ def test_the_plain_loop_takes_the_same_steps_with_entity_actors() -> None:
 
 
 def test_policy_vectors_hold_every_parameter_but_the_padded_actions() -> None:
-    ln = make(ThreeDpgConfig, [6, 6, 6], [1, 2, 2], actor=entity_net(), fill=False)
+    ln = make(ThreeDpgConfig, [6, 6, 6], [1, 2, 2], actor=entity_net())
     layout = ln.actor_layout
     assert isinstance(layout, EntityLayout)
     assert ln.n_policy_params(1) == layout.n_params == entity_net().entity_params(2)
@@ -149,15 +149,6 @@ def test_policy_vectors_hold_every_parameter_but_the_padded_actions() -> None:
     assert np.allclose(ln.peer_policy(2, 0), vec * 0.5)
     # agent 0's padded action column stays zero in every row, online, target and copies,
     # through training
-    rng = np.random.default_rng(0)
-    for i in range(3):
-        ln.store(
-            i,
-            rng.normal(size=(16, 18)),
-            rng.uniform(-1, 1, (16, 5)),
-            rng.normal(size=16),
-            rng.normal(size=(16, 18)),
-        )
     for _ in range(3):
         ln.train_step()
     pad = sorted(set(range(layout.n_params)) - set(ln.real_index[0].tolist()))

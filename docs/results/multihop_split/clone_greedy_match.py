@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import sys
 import time
+from typing import Any
 
 import numpy as np
 import torch
@@ -39,6 +40,39 @@ class Cloned:
         """No noise to reset."""
 
 
+def mlp(inputs: int, hidden: tuple[int, ...]) -> torch.nn.Module:
+    """GELU hidden layers and a tanh output of 2 actions, as the learners' actors."""
+    layers: list[torch.nn.Module] = []
+    for h in hidden:
+        layers += [torch.nn.Linear(inputs, h), torch.nn.GELU()]
+        inputs = h
+    return torch.nn.Sequential(*layers, torch.nn.Linear(inputs, 2), torch.nn.Tanh())
+
+
+def collect(
+    task: Any,
+    expert: Any,
+    pilot: Any,
+    episodes: int,
+    sigmas: list[float],
+    rng: np.random.Generator,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """(states, the matching's actions on them) of ``episodes`` flown by ``pilot`` (None:
+    by the matching itself), each with Gaussian noise of a std drawn from ``sigmas``."""
+    xs: list[np.ndarray] = []
+    ys: list[np.ndarray] = []
+    for _ in range(episodes):
+        states, sigma = task.reset(rng), rng.choice(sigmas)
+        for _ in range(task.spec.horizon):
+            labels = expert.act(states, explore=False)
+            flown = labels if pilot is None else pilot.act(states, explore=False)
+            xs += states
+            ys += labels
+            noisy = [np.clip(a + sigma * rng.standard_normal(2), -1, 1) for a in flown]
+            states = task.step([a.astype(np.float32) for a in noisy]).next_states
+    return torch.tensor(np.array(xs)), torch.tensor(np.array(ys))
+
+
 def main(part: int, hidden: tuple[int, ...], steps: int, episodes: int) -> None:
     torch.manual_seed(0)
     torch.set_num_threads(1)
@@ -48,25 +82,10 @@ def main(part: int, hidden: tuple[int, ...], steps: int, episodes: int) -> None:
     task = task_cfg.build()
     expert = build_learners(match_cfg, task.spec.obs_dims, task.spec.act_dims, 0)
     rng = np.random.default_rng(123)
-    xs: list[np.ndarray] = []
-    ys: list[np.ndarray] = []
     t0 = time.time()
-    for _ in range(episodes):
-        states, sigma = task.reset(rng), rng.choice([0.0, 0.3, 0.6])
-        for _ in range(task_cfg.horizon):
-            acts = expert.act(states, explore=False)
-            xs += states
-            ys += acts
-            noisy = [np.clip(a + sigma * rng.standard_normal(2), -1, 1) for a in acts]
-            states = task.step([a.astype(np.float32) for a in noisy]).next_states
-    x, y = torch.tensor(np.array(xs)), torch.tensor(np.array(ys))
+    x, y = collect(task, expert, None, episodes, [0.0, 0.3, 0.6], rng)
     print(f"D = {part}, hidden {hidden}: {len(x)} pairs in {time.time() - t0:.0f} s", flush=True)
-    layers: list[torch.nn.Module] = []
-    width = x.shape[1]
-    for h in hidden:
-        layers += [torch.nn.Linear(width, h), torch.nn.GELU()]
-        width = h
-    net = torch.nn.Sequential(*layers, torch.nn.Linear(width, 2), torch.nn.Tanh())
+    net = mlp(x.shape[1], hidden)
     opt = torch.optim.Adam(net.parameters(), lr=1e-3)
     t0 = time.time()
     for k in range(steps):

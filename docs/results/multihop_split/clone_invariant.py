@@ -22,6 +22,7 @@ import time
 
 import numpy as np
 import torch
+from clone_greedy_match import Cloned, collect, mlp  # the script beside this one
 
 from cosim.evaluation import baseline_configs, baseline_rng, episode_rewards
 from cosim.scenario import load_scenario
@@ -41,44 +42,6 @@ class EntityActor(torch.nn.Module):
         return torch.tanh(self.layout.pre_tanh(self.row.unsqueeze(0), x.unsqueeze(0))[0])
 
 
-def mlp(inputs: int, hidden: tuple[int, ...]) -> torch.nn.Module:
-    layers: list[torch.nn.Module] = []
-    for h in hidden:
-        layers += [torch.nn.Linear(inputs, h), torch.nn.GELU()]
-        inputs = h
-    return torch.nn.Sequential(*layers, torch.nn.Linear(inputs, 2), torch.nn.Tanh())
-
-
-class Cloned:
-    """The clone, acting for every agent (the evaluation loop's learner interface)."""
-
-    def __init__(self, net: torch.nn.Module) -> None:
-        self.net = net
-
-    def act(self, states: list[np.ndarray], explore: bool) -> list[np.ndarray]:
-        with torch.no_grad():
-            return list(self.net(torch.tensor(np.array(states))).numpy())
-
-    def reset_noise(self) -> None:
-        """No noise to reset."""
-
-
-def collect(task, horizon, expert, pilot, episodes, sigmas, rng):
-    """(states, the matching's actions on them) of ``episodes`` flown by ``pilot``."""
-    xs: list[np.ndarray] = []
-    ys: list[np.ndarray] = []
-    for _ in range(episodes):
-        states, sigma = task.reset(rng), rng.choice(sigmas)
-        for _ in range(horizon):
-            labels = expert.act(states, explore=False)
-            flown = labels if pilot is None else pilot.act(states, explore=False)
-            xs += states
-            ys += labels
-            noisy = [np.clip(a + sigma * rng.standard_normal(2), -1, 1) for a in flown]
-            states = task.step([a.astype(np.float32) for a in noisy]).next_states
-    return torch.tensor(np.array(xs)), torch.tensor(np.array(ys))
-
-
 def main(part: int, actor: str, steps: int, episodes: int, rounds: int) -> None:
     torch.manual_seed(0)
     torch.set_num_threads(1)
@@ -88,7 +51,7 @@ def main(part: int, actor: str, steps: int, episodes: int, rounds: int) -> None:
     task = task_cfg.build()
     expert = build_learners(match_cfg, task.spec.obs_dims, task.spec.act_dims, 0)
     rng = np.random.default_rng(123)
-    x, y = collect(task, task_cfg.horizon, expert, None, episodes, [0.0, 0.3, 0.6], rng)
+    x, y = collect(task, expert, None, episodes, [0.0, 0.3, 0.6], rng)
     if actor.startswith("entity"):
         width, layers, heads = (int(v) for v in actor.split("-")[1:])
         k = task_cfg.n_landmarks
@@ -102,9 +65,7 @@ def main(part: int, actor: str, steps: int, episodes: int, rounds: int) -> None:
     per_round = steps // (rounds + 1)
     for r in range(rounds + 1):
         if r > 0:
-            nx, ny = collect(
-                task, task_cfg.horizon, expert, Cloned(net), episodes // 2, [0.0, 0.3], rng
-            )
+            nx, ny = collect(task, expert, Cloned(net), episodes // 2, [0.0, 0.3], rng)
             x, y = torch.cat([x, nx]), torch.cat([y, ny])
         for k in range(per_round):
             if r * per_round + k == steps // 2:
