@@ -341,6 +341,7 @@ def bench_step(
         "replay_rows_held": int(sum(replay.size)),
         "replay_rows_pooled": int(replay.pooled),
         "threads": train["threads"],
+        "heap": train["heap"],
         "cpu": cpu_model(),
         "bf16_hardware": bf16_hardware(),
     }

@@ -146,6 +146,16 @@ def cmd_bench(args: argparse.Namespace) -> int:
     threads = _counts(args.threads, "--threads") if args.threads else [None]
     if args.what != "step" and args.slots_per_step != "1":
         raise ConfigError("--slots-per-step", f"is for `bench step`, not `bench {args.what}`")
+    if args.what == "heap":
+        from learners.bench import heap_bench
+
+        if min(agents) < 2:
+            raise ConfigError("--agents", f"the heap bench needs >= 2 agents, got {min(agents)}")
+        if args.threads:
+            raise ConfigError("--threads", "the heap bench runs one torch thread")
+        for n in agents:
+            print(json.dumps(heap_bench(n, steps=args.steps)), flush=True)
+        return 0
     if args.what == "actor":
         from learners.bench import actor_bench
 
@@ -344,9 +354,10 @@ def parser() -> argparse.ArgumentParser:
     sp = sub.add_parser("bench", help="print speed figures as JSON lines")
     sp.add_argument(
         "what",
-        choices=("network", "train", "memory", "step", "actor"),
+        choices=("network", "train", "memory", "step", "actor", "heap"),
         help="step: a learning step's non-training work against its training, per --agents; "
-        "actor: the entity actor's training step against the MLP actor's",
+        "actor: the entity actor's training step against the MLP actor's; "
+        "heap: the actor bench with the allocator as it comes against freed memory kept",
     )
     sp.add_argument("--quick", action="store_true", help="shorter network and memory cases")
     sp.add_argument(

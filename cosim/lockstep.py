@@ -126,8 +126,13 @@ class Lockstep:
 
         from cosim.tasks import build_task
         from learners import build_learners
+        from learners.heap import HEAP_ENV, keep_freed_memory
 
         torch.set_num_threads(sc.train.threads)
+        try:
+            keep_freed_memory()
+        except ValueError as exc:
+            raise ConfigError(HEAP_ENV, str(exc).split(": ", 1)[1]) from None
         self.sc = sc
         ss = seeds(sc.seed)
         with section_errors("task"):

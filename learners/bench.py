@@ -23,10 +23,11 @@ from typing import Any
 import numpy as np
 import torch
 
+from .heap import HEAP_ENV, keep_freed_memory
 from .reference import PlainLoop
 from .three_dpg import ThreeDpgConfig
 
-__all__ = ["actor_bench", "bf16_hardware", "cpu_model", "train_bench"]
+__all__ = ["actor_bench", "bf16_hardware", "cpu_model", "heap_bench", "train_bench"]
 
 
 def _time_chunk(fn: Any, n: int) -> float:
@@ -92,6 +93,7 @@ def train_bench(
     ``critic_activation``: the critic's hidden activation (the paper's GELU by default;
     ``relu`` shows what the exact GELU costs, with different numbers).
     """
+    heap = keep_freed_memory()
     if threads is not None:
         torch.set_num_threads(threads)
     from . import build_learners
@@ -155,6 +157,7 @@ def train_bench(
         "activation_ms_per_step": ms_act,
         "ratio_to_floor_with_activations": ms / (ms_floor + ms_act),
         "steps": len(t_ours) * chunk,
+        "heap": heap,
         "cpu": cpu_model(),
         "bf16_hardware": bf16_hardware(),
     }
@@ -182,6 +185,7 @@ def actor_bench(
     and the D - 1 others (``4D - 2`` numbers, the sets ``[0, D, 2D, D - 1]``), critic GELU
     256-64, batch 64. Alternating chunks of ``chunk`` steps, as :func:`train_bench`;
     ``ms_per_step`` are the medians."""
+    heap = keep_freed_memory()
     if threads is not None:
         torch.set_num_threads(threads)
     from . import build_learners
@@ -237,6 +241,54 @@ def actor_bench(
         "entity_policy_params": sides["entity"].n_policy_params(0),
         "mlp_policy_params": sides["mlp"].n_policy_params(0),
         "steps": len(times["mlp"]) * chunk,
+        "heap": heap,
+        "cpu": cpu_model(),
+    }
+
+
+def heap_bench(
+    n_agents: int = 8, steps: int = 30, rounds: int = 3, warmup: int = 10
+) -> dict[str, Any]:
+    """:func:`actor_bench` (one torch thread) with the C library's allocator as it comes
+    (``system``) and with freed memory kept (``kept``, :mod:`learners.heap`), in fresh
+    processes taken in turn, ``rounds`` each; the medians and ``speedup`` (system / kept)
+    for both actors. A process cannot undo the setting, hence one process per timing."""
+    import concurrent.futures as cf
+    import multiprocessing as mp
+    import os
+
+    times: dict[str, dict[str, list[float]]] = {
+        m: {"entity": [], "mlp": []} for m in ("system", "kept")
+    }
+    modes: dict[str, str] = {}
+    before = os.environ.get(HEAP_ENV)
+    try:
+        for _ in range(rounds):
+            for mode, got in times.items():
+                os.environ[HEAP_ENV] = mode  # the spawned child reads it at its start
+                with cf.ProcessPoolExecutor(1, mp_context=mp.get_context("spawn")) as ex:
+                    line = ex.submit(actor_bench, n_agents, steps, warmup, threads=1).result()
+                modes[mode] = line["heap"]
+                got["entity"].append(line["entity_ms_per_step"])
+                got["mlp"].append(line["mlp_ms_per_step"])
+    finally:
+        if before is None:
+            os.environ.pop(HEAP_ENV, None)
+        else:
+            os.environ[HEAP_ENV] = before
+    ms = {m: {k: statistics.median(v) for k, v in t.items()} for m, t in times.items()}
+    return {
+        "case": f"3dpg D={n_agents} split-study shapes (bench actor), torch_threads=1, "
+        f"heap system against kept, {rounds} fresh processes each",
+        "agents": n_agents,
+        "heap_modes": modes,
+        "entity_ms_per_step_system": ms["system"]["entity"],
+        "entity_ms_per_step_kept": ms["kept"]["entity"],
+        "entity_speedup": ms["system"]["entity"] / ms["kept"]["entity"],
+        "mlp_ms_per_step_system": ms["system"]["mlp"],
+        "mlp_ms_per_step_kept": ms["kept"]["mlp"],
+        "mlp_speedup": ms["system"]["mlp"] / ms["kept"]["mlp"],
+        "steps": steps,
         "cpu": cpu_model(),
     }
 

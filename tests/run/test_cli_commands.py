@@ -210,3 +210,7 @@ def test_bench_refuses_bad_counts(tmp_path: Path) -> None:
     proc = cosim("bench", "actor", "--agents", "2,1", cwd=tmp_path)
     assert_user_error(proc, "--agents: the actor bench needs >= 2 agents, got 1")
     assert proc.stdout == ""  # refused before any case ran
+    proc = cosim("bench", "heap", "--agents", "1", cwd=tmp_path)
+    assert_user_error(proc, "--agents: the heap bench needs >= 2 agents, got 1")
+    proc = cosim("bench", "heap", "--threads", "2", cwd=tmp_path)
+    assert_user_error(proc, "--threads: the heap bench runs one torch thread")
