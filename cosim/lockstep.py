@@ -18,6 +18,7 @@ age the learners see is one the network produced.
 from __future__ import annotations
 
 import io
+import itertools
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -105,6 +106,44 @@ class TupleStore:
         )
 
 
+class WireValues:
+    """The numbers as the encoding carries them (``network.encoding.value``): a receiver
+    gets what was sent, so with float16 every policy copy and every other agent's part of
+    a global tuple is rounded to float16 (a receiver's own part never travels). With
+    float32 nothing changes, as the learners compute in float32."""
+
+    def __init__(self, value: str, obs_dims: tuple[int, ...], act_dims: tuple[int, ...]):
+        self.dtype = np.float16 if value == "float16" else None
+        self._s_cols = _agent_columns(obs_dims)
+        self._a_cols = _agent_columns(act_dims)
+
+    def values(self, x: np.ndarray) -> np.ndarray:
+        """``x`` after a trip through the encoding (float32 again)."""
+        if self.dtype is None:
+            return x
+        return x.astype(self.dtype).astype(np.float32)
+
+    def received(
+        self, receiver: int, s: np.ndarray, a: np.ndarray, s2: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Global tuples as ``receiver`` holds them: the other agents' columns rounded."""
+        if self.dtype is None:
+            return s, a, s2
+        sc, ac = self._s_cols[receiver], self._a_cols[receiver]
+        return self._others(s, sc), self._others(a, ac), self._others(s2, sc)
+
+    def _others(self, x: np.ndarray, own: slice) -> np.ndarray:
+        out = self.values(x)
+        out[:, own] = x[:, own]
+        return out
+
+
+def _agent_columns(dims: tuple[int, ...]) -> list[slice]:
+    """Each agent's columns in rows of its concatenated parts."""
+    edges = [0, *np.cumsum(dims).tolist()]
+    return [slice(a, b) for a, b in itertools.pairwise(edges)]
+
+
 @dataclass
 class EpochStats:
     """Accumulates one epoch's rewards and training metrics."""
@@ -176,9 +215,10 @@ class Lockstep:
                 end_slot=sc.slots,
                 on_policy=self._on_policy,
                 on_tuples=self._on_tuples,
-                policy_payload=self.learners.policy_params,
+                policy_payload=self._policy_on_air,
             )
         self.store = TupleStore(spec.obs_dims, spec.act_dims, store_rows(sc))
+        self.wire = WireValues(enc.value, spec.obs_dims, spec.act_dims)
         #: version of origin j held by receiver i (-1: the random initial copy)
         self.copies = np.full((spec.n_agents, spec.n_agents), -1, dtype=np.int64)
         self.epoch_rows: list[dict[str, Any]] = []
@@ -210,10 +250,14 @@ class Lockstep:
     def _on_tuples(self, receiver: int, runs: list[Run], step: int) -> None:
         self.learners.store(receiver, *self._batch(receiver, runs))
 
+    def _policy_on_air(self, agent: int) -> np.ndarray:
+        return self.wire.values(self.learners.policy_params(agent))
+
     def _batch(
         self, receiver: int, runs: list[Run]
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         s, a, r, s2, terminal = self.store.global_batch(receiver, runs)
+        s, a, s2 = self.wire.received(receiver, s, a, s2)
         return s, a, r, s2, terminal
 
     # ------------------------------------------------------------------ the loop

@@ -443,3 +443,56 @@ def test_the_epoch_reward_of_a_team_reward_run_is_the_mean_over_steps_and_agents
     ls.run(progress=False)
     for k, row in enumerate(ls.epoch_rows):
         assert row["reward"] == float(np.stack(seen[25 * k : 25 * (k + 1)]).mean())
+
+
+def _f16(x: np.ndarray) -> np.ndarray:
+    return np.asarray(x, np.float32).astype(np.float16).astype(np.float32)
+
+
+@pytest.mark.parametrize("value", ["float16", "float32"])
+def test_receivers_get_the_numbers_the_encoding_carries(value: str) -> None:
+    """With float16 on the air, every policy copy is the sender's policy rounded to float16
+    and every other agent's part of a stored global tuple is float16 too, while the
+    receiver's own part (which never travels) keeps float32. With float32 nothing is
+    rounded."""
+    network = {
+        "topology": {"kind": "full", "n_agents": 2},
+        "channel": {"kind": "ideal"},
+        "encoding": {"value": value},
+    }
+    sc = scenario({"kind": "ideal"}, steps=80, network=network)
+    ls = Lockstep(sc)
+    policies, stored = [], []
+    inner_train, inner_store = ls.learners.train_step, ls.learners.store
+
+    def train_step() -> dict[str, float]:
+        for i, j in ((0, 1), (1, 0)):  # the ideal channel: a copy of this very step's policy
+            policies.append((ls.learners.peer_policy(i, j), ls.learners.policy_params(j)))
+        return inner_train()
+
+    def store(agent: int, s: Any, a: Any, r: Any, s2: Any, terminal: Any = None) -> None:
+        stored.append((agent, s.copy(), a.copy(), s2.copy()))
+        inner_store(agent, s, a, r, s2, terminal)
+
+    ls.learners.train_step = train_step  # type: ignore[method-assign]
+    ls.learners.store = store  # type: ignore[method-assign]
+    ls.run(progress=False)
+    assert len(policies) == 160 and stored
+    obs = ls.spec.obs_dims[0]
+    act = ls.spec.act_dims[0]
+    if value == "float32":
+        for copy, sent in policies:
+            np.testing.assert_array_equal(copy, sent)
+        assert any(not np.array_equal(s, _f16(s)) for _, s, _, _ in stored)
+        return
+    for copy, sent in policies:
+        np.testing.assert_array_equal(copy, _f16(sent))
+    assert any(not np.array_equal(c, s) for c, s in policies)  # the rounding did something
+    own_exact = 0
+    for agent, s, a, s2 in stored:
+        own_s, own_a = slice(agent * obs, (agent + 1) * obs), slice(agent * act, (agent + 1) * act)
+        for x, own in ((s, own_s), (a, own_a), (s2, own_s)):
+            others = np.delete(x, np.arange(x.shape[1])[own], axis=1)
+            np.testing.assert_array_equal(others, _f16(others))
+            own_exact += int(not np.array_equal(x[:, own], _f16(x[:, own])))
+    assert own_exact > 0  # the receiver's own part is not rounded
