@@ -45,6 +45,14 @@ and this module measures:
   worth. It is not a baseline policy, but it is within the agents' reach: with the
   observation ``[landmarks, others]`` each of them sees the whole configuration.
 
+- how fast the agents get there (:func:`arrival_measures`): ``arrived`` is the share of
+  agents that come within ``ARRIVAL_TOL`` (per axis) of their end landmark before the
+  episode ends, ``arrival_steps`` the mean step at which they do, ``arrival_fewest`` the
+  fewest steps that could take with per-axis moves of at most ``max_displacement`` (the
+  straight flight's), ``arrival_late`` the mean difference, and ``speed_before_arrival``
+  the mean of max_k |a_k| over the steps before arrival (1: full speed on an axis, as the
+  straight flight flies).
+
 ``rewards_by_step`` (``cosim diagnose --by-step FILE``) is the reward at each step of an
 episode, for every run with learners (any task, any learner) and for its task's fixed
 baselines, on the same episodes: where in an episode a policy gains or loses against them
@@ -68,6 +76,7 @@ from cosim.tasks.base import step_score
 from cosim.tasks.spread import agent_landmark_distances
 
 __all__ = [
+    "arrival_measures",
     "assignment_measures",
     "closest_landmarks",
     "diagnose_run",
@@ -85,6 +94,8 @@ REACH_BEFORE_END = 10
 """Steps before an episode's end at which ``reach_*`` sends the agents onto the landmarks."""
 ASSIGNMENT_MAX_AGENTS = 8
 """Most agents whose least-distance assignment is found by enumeration (8! = 40,320)."""
+ARRIVAL_TOL = 0.05
+"""Per-axis distance to its end landmark at which an agent counts as arrived."""
 
 
 @functools.cache
@@ -124,6 +135,45 @@ def assignment_measures(
         "assignments": float(len(counts)),
         "top_assignment_share": counts.most_common(1)[0][1] / len(end),
         "matched_share": float(np.mean([e == b for e, b in zip(end, best, strict=True)])),
+    }
+
+
+def arrival_measures(
+    paths: np.ndarray,
+    actions: np.ndarray,
+    landmarks: np.ndarray,
+    max_displacement: float,
+    tol: float = ARRIVAL_TOL,
+) -> dict[str, float]:
+    """How fast agents reach their end landmarks (the measures of the module docstring).
+
+    ``paths``: [E, T + 1, D, 2] positions from the start; ``actions``: [E, T, D, 2];
+    ``landmarks``: [E, K, 2]. An agent's end landmark is the closest at the end; it arrives
+    at the first step whose per-axis (Chebyshev) distance to it is <= ``tol``, and per-axis
+    moves of at most ``max_displacement`` need ``ceil((d0 - tol) / max_displacement)``
+    steps for that, ``d0`` the distance at the start."""
+    steps, fewest, speed = [], [], []
+    total = 0
+    for path, act, sites in zip(paths, actions, landmarks, strict=True):
+        end = closest_landmarks(path[-1], sites)
+        for i, k in enumerate(end):
+            total += 1
+            cheb = np.abs(path[:, i] - sites[k]).max(axis=1)
+            hit = np.flatnonzero(cheb <= tol + 1e-12)
+            if len(hit) == 0:
+                continue
+            t = int(hit[0])
+            steps.append(t)
+            fewest.append(math.ceil(max(cheb[0] - tol, 0.0) / max_displacement - 1e-9))
+            if t > 0:
+                speed.append(float(np.abs(act[:t, i]).max(axis=1).mean()))
+    nan = float("nan")
+    return {
+        "arrived": len(steps) / total if total else nan,
+        "arrival_steps": float(np.mean(steps)) if steps else nan,
+        "arrival_fewest": float(np.mean(fewest)) if fewest else nan,
+        "arrival_late": float(np.mean(np.subtract(steps, fewest))) if steps else nan,
+        "speed_before_arrival": float(np.mean(speed)) if speed else nan,
     }
 
 
@@ -204,16 +254,19 @@ def diagnose_run(run: Any, episodes: int = 100, learners: Any = None) -> dict[st
     end_dist, reach_a = [], []
     own, own_slow, own_reach = [], [], []  # each agent's own reward, what its critic learns
     starts, ends, sites, split_flown, least_flown = [], [], [], [], []
+    paths: list[list[np.ndarray]] = []
     reach_at = max(0, horizon - REACH_BEFORE_END)
     for _ in range(episodes):
         start = rng.bit_generator.state
         st = task.reset(rng)
         starts.append(task.agents)
+        paths.append([task.agents])
         for _t in range(horizon):
             a = ln.act(st, explore=False)
             states.append(np.concatenate(st))
             acts.append(np.concatenate(a))
             res = task.step(a)
+            paths[-1].append(task.agents)
             rewards.append(step_score(res))
             own.append(res.rewards)
             cover.append(
@@ -300,6 +353,12 @@ def diagnose_run(run: Any, episodes: int = 100, learners: Any = None) -> dict[st
             ).mean()
         ),
         **assignment_measures(starts, ends, sites),
+        **arrival_measures(
+            np.asarray(paths),
+            per_agent.reshape(episodes, horizon, d, 2),
+            np.asarray(sites),
+            sc.task.max_displacement,
+        ),
         "end_split_flown": float(np.mean(split_flown)),
         "least_split_flown": float(np.mean(least_flown)) if least_flown else float("nan"),
     }

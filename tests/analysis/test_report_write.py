@@ -310,6 +310,10 @@ def test_diagnose_agrees_with_the_post_hoc_evaluation(tmp_path: Path) -> None:
     assert np.isnan(row["matched_share"])  # 2 agents, 3 landmarks: no one-to-one assignment
     assert 0.0 < row["end_split_flown"] <= 1.0
     assert np.isnan(row["least_split_flown"])  # likewise
+    assert 0.0 <= row["arrived"] <= 1.0
+    if row["arrived"] > 0:  # no agent arrives before the fewest steps allow
+        assert row["arrival_steps"] >= row["arrival_fewest"] >= 0
+        assert row["arrival_late"] == pytest.approx(row["arrival_steps"] - row["arrival_fewest"])
     r = _cli("diagnose", str(tmp_path / "run"), "--episodes", "2")
     assert r.returncode == 0 and "angle_factor" in r.stdout, r.stderr
     r = _cli("diagnose", str(tmp_path / "run"), "--episodes", "0")
