@@ -179,10 +179,10 @@ class ActorCriticLearners(Learners):
 
     def _actor_pass_of(self, weights: Tensor, batch: int, **kw: Any) -> MlpPass | EntityPass:
         """The pass that runs the actor rows ``weights`` on batches of ``batch`` states."""
-        layout = self.actor_layout
+        layout, out = self.actor_layout, self.cfg.actor.output
         if isinstance(layout, EntityLayout):
-            return EntityPass(layout, weights, batch, self.max_obs, **kw)
-        return MlpPass(layout, weights, batch, self.cfg.actor.activation, "tanh", **kw)
+            return EntityPass(layout, weights, batch, self.max_obs, out_act=out, **kw)
+        return MlpPass(layout, weights, batch, self.cfg.actor.activation, out, **kw)
 
     def _init_params(self, critic_in: list[int]) -> None:
         """Draw all networks from the run's init stream, on the CPU, then move them."""

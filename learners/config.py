@@ -27,6 +27,7 @@ from typing import Any, ClassVar
 from channels.fields import ConfigBase, FieldError, meta, param, register
 
 __all__ = [
+    "ACTOR_OUTPUTS",
     "LANDMARK_POLICIES",
     "MATCHING_POLICIES",
     "ActorCriticConfig",
@@ -44,6 +45,13 @@ __all__ = [
     "meta",
     "param",
 ]
+
+
+ACTOR_OUTPUTS = ("tanh", "clip")
+"""The actor output squashings onto the action box [-1, 1]: ``tanh`` (the paper's) reaches
+the box's edge only in the limit; ``clip`` (hardtanh, the identity inside the box) reaches
+it at a pre-activation of +-1, so a linear pre-activation can be a task's own saturated
+controller, e.g. spread's ``clip(offset / max_displacement)``."""
 
 
 @dataclass(frozen=True)
@@ -83,6 +91,13 @@ class NetConfig(ConfigBase):
         2, doc="entity: transformer layers (the last is read at the agent's token)", ge=1
     )
     heads: int = param(4, doc="entity: attention heads (dividing width)", gt=0)
+    output: str = param(
+        "tanh",
+        doc="actors only: the squashing of the last layer onto the action box, tanh (the "
+        "paper's) or clip (hardtanh: the identity inside [-1, 1], so the box's edge is "
+        "reached at a finite pre-activation); a critic's output is linear",
+        choices=ACTOR_OUTPUTS,
+    )
 
     def _check(self) -> None:
         if self.kind != "entity":
@@ -227,7 +242,7 @@ class ActorCriticConfig(LearnerConfig):
     """
 
     actor: NetConfig = dataclasses.field(
-        default_factory=_actor_net, metadata=meta("actor tower (tanh output)")
+        default_factory=_actor_net, metadata=meta("actor tower (tanh or clip output)")
     )
     critic: NetConfig = dataclasses.field(
         default_factory=_critic_net, metadata=meta("critic (linear output)")
@@ -266,8 +281,8 @@ class ActorCriticConfig(LearnerConfig):
     )
     actor_preact_reg: float = param(
         0.0,
-        doc="weight c of c * mean(z^2), z the actor's pre-tanh outputs, added to the actor "
-        "loss (openai/maddpg: 1e-3); 0: none, the authors' code",
+        doc="weight c of c * mean(z^2), z the actor's outputs before tanh or clip, added to "
+        "the actor loss (openai/maddpg: 1e-3); 0: none, the authors' code",
         ge=0.0,
     )
     critic_state_columns: tuple[int, ...] | None = param(
@@ -297,6 +312,12 @@ class ActorCriticConfig(LearnerConfig):
             raise FieldError("gamma_ramp", f"must be [first, last] with first <= last, got {got}")
         if self.critic.kind != "mlp":
             raise FieldError("critic.kind", f"the critic is an mlp, got {self.critic.kind!r}")
+        if self.critic.output != "tanh":
+            raise FieldError(
+                "critic.output",
+                f"a critic's output is linear; output is an actor setting, got "
+                f"{self.critic.output!r}",
+            )
         cols = self.critic_state_columns
         if cols is not None:
             if not cols:

@@ -8,18 +8,19 @@ same way for every ordering. Each point ``q`` becomes a token ``(q, |q|^2)`` emb
 its set's linear map (the squared length lets a bilinear attention score rank the distance
 between any two points, ``|u - v|^2 = |u|^2 + |v|^2 - 2 u.v``), a learnt token stands for
 the agent itself, pre-norm transformer layers mix them, and the agent's token, normalised,
-goes through a linear layer and tanh to the action. The keys have no bias: it would add
-the same number to every score of a query, which the softmax ignores, so its gradient is
-zero and an optimiser would only move it by rounding noise.
+goes through a linear layer and the actor's output squashing (tanh or clip) to the action.
+The keys have no bias: it would add the same number to every score of a query, which the
+softmax ignores, so its gradient is zero and an optimiser would only move it by rounding
+noise.
 
 Parameters live in a flat row per network, as for :mod:`learners.nets`, so that the
 learners' stacks (``[2, D, D, n_params]``), the policy messages and the Polyak updates
 need no change. :class:`EntityPass` has the interface of :class:`~learners.nets.MlpPass`
 that the actor towers use (an ``x`` buffer with a trailing ones column, ``forward``,
-``backward`` of the first ``n_back`` towers into ``grads``, an optional pre-tanh penalty),
-and runs T towers as batched matrix products. Its backward recomputes the differentiated
-towers under autograd, which at these sizes costs less than writing attention's backward
-out by hand would save.
+``backward`` of the first ``n_back`` towers into ``grads``, an optional penalty on the
+pre-activation), and runs T towers as batched matrix products. Its backward recomputes the
+differentiated towers under autograd, which at these sizes costs less than writing
+attention's backward out by hand would save.
 """
 
 from __future__ import annotations
@@ -31,6 +32,8 @@ from dataclasses import dataclass, field
 import torch
 import torch.nn.functional as F
 from torch import Tensor
+
+from .nets import squash
 
 __all__ = ["EntityLayout", "EntityPass"]
 
@@ -151,9 +154,9 @@ class EntityLayout:
                 row[o : o + n] = block.flatten()
         return row
 
-    def pre_tanh(self, flat: Tensor, x: Tensor) -> Tensor:
-        """The actions before tanh, ``[T, B, n_out]``, of the T actors in ``flat`` on their
-        local states ``x`` (``[T, B, >= n_inputs]``)."""
+    def pre_output(self, flat: Tensor, x: Tensor) -> Tensor:
+        """The actions before the output squashing, ``[T, B, n_out]``, of the T actors in
+        ``flat`` on their local states ``x`` (``[T, B, >= n_inputs]``)."""
         p = self.views(flat)
         t, b = x.shape[0], x.shape[1]
         w, h = self.width, self.heads
@@ -213,15 +216,18 @@ class EntityPass:
         grads: Tensor | None = None,
         out: Tensor | None = None,
         keep_pre: bool = False,
+        out_act: str = "tanh",
     ) -> None:
         t, dev = weights.shape[0], weights.device
         self.layout, self.weights, self.n_back, self.grads = layout, weights, n_back, grads
+        squash(out_act, torch.zeros(()))  # refuse an unknown output before any step
+        self.out_act = out_act
         self.x = torch.empty(t, batch, n_inputs + 1, device=dev)
         self._out = out if out is not None else torch.empty(t, batch, layout.n_out, device=dev)
         self.pre = torch.empty(t, batch, layout.n_out, device=dev) if keep_pre else None
         self.pre_grad_scale: Tensor | None = None
         """If set ([n_back, 1, 1 or out]): ``backward`` adds ``scale * pre`` to the gradient at
-        the pre-tanh output, the gradient of ``scale / 2 * sum(pre^2)``."""
+        the pre-activation output, the gradient of ``scale / 2 * sum(pre^2)``."""
 
     @property
     def out(self) -> Tensor:
@@ -230,10 +236,10 @@ class EntityPass:
     def forward(self) -> Tensor:
         """Run on the current contents of ``x``; returns the output buffer."""
         with torch.no_grad():
-            z = self.layout.pre_tanh(self.weights, self.x)
+            z = self.layout.pre_output(self.weights, self.x)
             if self.pre is not None:
                 self.pre.copy_(z)
-            torch.tanh(z, out=self._out)
+            squash(self.out_act, z, out=self._out)
         return self._out
 
     def backward(self, grad_out: Tensor) -> None:
@@ -244,8 +250,8 @@ class EntityPass:
             raise ValueError("backward: this pass has no gradients to write")
         with torch.enable_grad():
             w = self.weights[:n].detach().requires_grad_(True)
-            z = self.layout.pre_tanh(w, self.x[:n])
-            loss = (torch.tanh(z) * grad_out).sum()
+            z = self.layout.pre_output(w, self.x[:n])
+            loss = (squash(self.out_act, z) * grad_out).sum()
             if self.pre_grad_scale is not None:
                 loss = loss + 0.5 * (self.pre_grad_scale * z.square()).sum()
             (g,) = torch.autograd.grad(loss, w)

@@ -23,6 +23,8 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
+from .config import ACTOR_OUTPUTS
+
 __all__ = [
     "Layers",
     "MlpCache",
@@ -31,6 +33,7 @@ __all__ = [
     "activation_backward",
     "mlp_backward",
     "mlp_forward",
+    "squash",
 ]
 
 Layers = list[tuple[Tensor, Tensor]]
@@ -124,7 +127,16 @@ class MlpLayout:
         return row
 
 
-_ACT = {"gelu": F.gelu, "relu": torch.relu, "tanh": torch.tanh}
+_ACT = {"gelu": F.gelu, "relu": torch.relu, "tanh": torch.tanh, "clip": F.hardtanh}
+
+
+def squash(name: str, z: Tensor, out: Tensor | None = None) -> Tensor:
+    """The actor output ``name`` (one of :data:`~learners.config.ACTOR_OUTPUTS`) of the
+    pre-activation ``z``, into ``out`` when given; without ``out`` it is differentiable (the
+    reference and the entity actor's autograd use it)."""
+    if name not in ACTOR_OUTPUTS:
+        raise ValueError(f"output: unknown {name!r}, expected one of {ACTOR_OUTPUTS}")
+    return _activation(name, z, out)
 
 
 def _activation(name: str, z: Tensor, out: Tensor | None) -> Tensor:
@@ -136,6 +148,8 @@ def _activation(name: str, z: Tensor, out: Tensor | None) -> Tensor:
         return torch.tanh(z, out=out)
     if name == "relu":
         return torch.clamp(z, min=0.0, out=out)
+    if name == "clip":
+        return torch.clamp(z, -1.0, 1.0, out=out)
     raise ValueError(f"activation: unknown {name!r}")
 
 
@@ -144,7 +158,8 @@ def activation_backward(
 ) -> Tensor:
     """Gradient through an activation, given its input ``pre`` and output ``post``.
 
-    ``out`` may alias ``grad`` (the update is elementwise).
+    ``out`` may alias ``grad`` (the update is elementwise). ``clip`` reads ``post``: it is
+    strictly inside (-1, 1) exactly where the input is, so an in-place output serves.
     """
     aten = torch.ops.aten
     if name == "gelu":
@@ -159,6 +174,10 @@ def activation_backward(
         if out is None:
             return aten.threshold_backward(grad, post, 0)
         return aten.threshold_backward.grad_input(grad, post, 0, grad_input=out)
+    if name == "clip":
+        if out is None:
+            return aten.hardtanh_backward(grad, post, -1.0, 1.0)
+        return aten.hardtanh_backward.grad_input(grad, post, -1.0, 1.0, grad_input=out)
     raise ValueError(f"activation: unknown {name!r}")
 
 

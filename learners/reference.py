@@ -14,7 +14,8 @@ For agent ``i`` with minibatch ``(s, a, r, s', b)`` (``b`` = 0 after a real term
 - actor loss ``-mean Q_i(s, joint)`` through the *updated* critic, where ``joint`` is agent
   i's own action from its online actor and, for the others, 3DPG: their actions recomputed
   by agent i's (aged) local copies of their policies, MADDPG: their sampled actions;
-  plus ``actor_preact_reg * mean(pre-tanh output^2)`` when that penalty is on;
+  plus ``actor_preact_reg * mean(pre-activation output^2)`` when that penalty is on (the
+  pre-activation is what the actor's ``output``, tanh or clip, squashes onto the box);
 - Polyak: every target row moves ``tau`` of the way to its online row.
 """
 
@@ -29,7 +30,7 @@ import torch.nn.functional as F
 from torch import Tensor
 
 from .entity import EntityLayout
-from .nets import MlpLayout
+from .nets import MlpLayout, squash
 from .schedules import actor_lr, critic_lr, discount
 
 if TYPE_CHECKING:
@@ -45,15 +46,16 @@ _ACTIVATIONS: dict[str, Callable[[Tensor], Tensor]] = {
 
 
 def mlp(layout: MlpLayout, row: Tensor, x: Tensor, activation: str, out: str | None) -> Tensor:
-    """``x @ W + b`` per layer, ``activation`` between layers, ``out`` (tanh or None) last."""
+    """``x @ W + b`` per layer, ``activation`` between layers, ``out`` (an actor output, tanh
+    or clip, or None: linear) last."""
     layers = layout.layers(row.unsqueeze(0))
     h = x
     for k, (w, b) in enumerate(layers):
         h = h @ w[0] + b[0, 0]
         if k < len(layers) - 1:
             h = _ACTIVATIONS[activation](h)
-        elif out == "tanh":
-            h = torch.tanh(h)
+        elif out is not None:
+            h = squash(out, h)
     return h
 
 
@@ -89,17 +91,18 @@ class ReferenceUpdate:
         x = s[:, ln.obs_offsets[j] : ln.obs_offsets[j] + ln.obs_dims[j]]
         return F.pad(x, (0, ln.max_obs - ln.obs_dims[j]))
 
-    def pre_tanh(self, row: Tensor, s: Tensor, j: int) -> Tensor:
-        """The actor ``row``'s output before tanh for agent j's observation in ``s``."""
+    def pre_output(self, row: Tensor, s: Tensor, j: int) -> Tensor:
+        """The actor ``row``'s output before its squashing for agent j's observation in ``s``."""
         ln, layout = self.ln, self.ln.actor_layout
         x = self.local(s, j)
         if isinstance(layout, EntityLayout):
-            return layout.pre_tanh(row.unsqueeze(0), x.unsqueeze(0))[0]
+            return layout.pre_output(row.unsqueeze(0), x.unsqueeze(0))[0]
         return mlp(layout, row, x, ln.cfg.actor.activation, None)
 
     def tower(self, row: Tensor, s: Tensor, j: int) -> Tensor:
         """The action the actor ``row`` takes for agent j's observation in ``s``."""
-        return torch.tanh(self.pre_tanh(row, s, j))[:, : self.ln.act_dims[j]]
+        pre = self.pre_output(row, s, j)
+        return squash(self.ln.cfg.actor.output, pre)[:, : self.ln.act_dims[j]]
 
     def q(self, row: Tensor, s: Tensor, a: Tensor, i: int) -> Tensor:
         """Agent i's critic ``row`` at (state, action): the global state's critic columns and
@@ -172,8 +175,8 @@ class ReferenceUpdate:
             joint = torch.cat(parts, 1)
         loss = -self.q(critic_row, b.s, joint, i).mean()
         c = ln.cfg.actor_preact_reg
-        if c > 0:  # c * mean of the squared pre-tanh outputs over the batch and own actions
-            pre = self.pre_tanh(phi, b.s, i)
+        if c > 0:  # c * mean of the squared pre-activation outputs over the batch and own actions
+            pre = self.pre_output(phi, b.s, i)
             loss = loss + c * pre[:, : ln.act_dims[i]].square().mean()
         return loss
 

@@ -14,8 +14,10 @@ import pytest
 import torch
 from learner_batches import KINDS, make
 
+from channels.fields import FieldError
 from learners import (
     MaddpgConfig,
+    NetConfig,
     OptimizerConfig,
     ThreeDpgConfig,
 )
@@ -58,6 +60,39 @@ def test_actor_preact_penalty_gradient_matches_the_reference(kind: str) -> None:
         ga = ref.actor_grad(actors, ln.critics[0, i], i)
         assert torch.allclose(ln.actor_opt.grad[i], ga, rtol=1e-4, atol=1e-6), (kind, i)
         assert not torch.allclose(ln.actor_opt.grad[i], plain.actor_opt.grad[i], atol=1e-4)
+
+
+@pytest.mark.parametrize("kind", list(KINDS))
+def test_a_clip_output_trains_as_the_reference_says(kind: str) -> None:
+    """With ``actor.output: clip`` the towers' outputs, the gradients (none through an
+    output on the box's edge) and the penalty all follow the plain reference."""
+    obs, act = [2, 4, 3], [1, 2, 2]
+    net = NetConfig(hidden=(5,), out_init=0.0, init="torch_default", output="clip")
+    ln = make(KINDS[kind], obs, act, actor=net, actor_preact_reg=0.1)
+    with torch.no_grad():  # outputs on both sides of the box's edge
+        ln.actors[:, :, :, -ln.actor_layout.sizes[-1] :] += 0.8
+    ref = ReferenceUpdate(ln, kind)
+    actors = ln.actors.clone()
+    ln.train_step()
+    edge = inside = 0
+    for i in range(ln.n_agents):
+        ga = ref.actor_grad(actors, ln.critics[0, i], i)
+        assert torch.allclose(ln.actor_opt.grad[i], ga, rtol=1e-4, atol=1e-6), (kind, i)
+        assert ga.abs().sum() > 0
+        a = ref.tower(actors[0, i, i], torch.randn(64, sum(obs)), i)
+        edge += int((a.abs() == 1).sum())
+        inside += int((a.abs() < 1).sum())
+    assert edge > 0 and inside > 0
+    tanh = make(KINDS[kind], obs, act, actor_preact_reg=0.1)
+    with torch.no_grad():
+        tanh.actors.copy_(actors)
+    tanh.train_step()
+    assert not torch.allclose(tanh.actor_opt.grad, ln.actor_opt.grad, atol=1e-4)
+
+
+def test_a_critic_output_setting_is_refused() -> None:
+    with pytest.raises(FieldError, match=r"critic\.output"):
+        ThreeDpgConfig(critic=NetConfig(hidden=(8,), output="clip"))
 
 
 @pytest.mark.parametrize("kind", ["3dpg", "maddpg"])

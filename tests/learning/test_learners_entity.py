@@ -67,7 +67,7 @@ def test_the_batched_pass_equals_torch_attention_modules() -> None:
     layout = EntityLayout(SETS, width=8, layers=2, heads=2, n_out=3)
     rows = random_rows(layout, 3, seed=1)
     x = torch.randn(3, 5, 6, generator=torch.Generator().manual_seed(2))
-    got = layout.pre_tanh(rows, x)
+    got = layout.pre_output(rows, x)
     for t in range(3):
         want = torch_modules_forward(layout, rows[t], x[t])
         assert torch.allclose(got[t], want, atol=1e-5), t
@@ -80,33 +80,38 @@ def test_the_action_does_not_depend_on_the_order_within_a_set() -> None:
     landmarks = x[..., :8].reshape(1, 6, 4, 2)[:, :, [2, 0, 3, 1]].reshape(1, 6, 8)
     others = x[..., 8:].reshape(1, 6, 3, 2)[:, :, [1, 2, 0]].reshape(1, 6, 6)
     shuffled = torch.cat([landmarks, others], -1)
-    assert torch.allclose(layout.pre_tanh(rows, x), layout.pre_tanh(rows, shuffled), atol=1e-5)
+    assert torch.allclose(layout.pre_output(rows, x), layout.pre_output(rows, shuffled), atol=1e-5)
     # but which set a point is in matters, and so does where it is
     swapped = x.clone()
     swapped[..., 6:8], swapped[..., 8:10] = x[..., 8:10], x[..., 6:8]
-    assert not torch.allclose(layout.pre_tanh(rows, x), layout.pre_tanh(rows, swapped), atol=1e-3)
+    got, got_swapped = layout.pre_output(rows, x), layout.pre_output(rows, swapped)
+    assert not torch.allclose(got, got_swapped, atol=1e-3)
     moved = x.clone()
     moved[..., 0] += 0.5
-    assert not torch.allclose(layout.pre_tanh(rows, x), layout.pre_tanh(rows, moved), atol=1e-3)
+    assert not torch.allclose(layout.pre_output(rows, x), layout.pre_output(rows, moved), atol=1e-3)
 
 
-def test_the_pass_backward_is_autograd_of_its_forward_with_the_penalty() -> None:
+@pytest.mark.parametrize("output", ["tanh", "clip"])
+def test_the_pass_backward_is_autograd_of_its_forward_with_the_penalty(output: str) -> None:
     layout = EntityLayout(SETS, width=8, layers=1, heads=2, n_out=2)
     rows = random_rows(layout, 4, seed=5)
     grads = torch.zeros(2, layout.n_params)
-    p = EntityPass(layout, rows, 7, 6, n_back=2, grads=grads, keep_pre=True)
+    p = EntityPass(layout, rows, 7, 6, n_back=2, grads=grads, keep_pre=True, out_act=output)
     p.x.copy_(torch.randn(4, 7, 7, generator=torch.Generator().manual_seed(6)))
     p.forward()
     g_out = torch.randn(2, 7, 2, generator=torch.Generator().manual_seed(7))
     p.pre_grad_scale = torch.tensor([0.3, 0.1]).view(2, 1, 1)
     p.backward(g_out)
     w = rows[:2].clone().requires_grad_(True)
-    z = layout.pre_tanh(w, p.x[:2, :, :6])
-    loss = (torch.tanh(z) * g_out).sum() + 0.5 * (p.pre_grad_scale * z**2).sum()
+    z = layout.pre_output(w, p.x[:2, :, :6])
+    squash = torch.tanh if output == "tanh" else torch.nn.functional.hardtanh
+    loss = (squash(z) * g_out).sum() + 0.5 * (p.pre_grad_scale * z**2).sum()
     (want,) = torch.autograd.grad(loss, w)
     assert torch.allclose(grads, want, atol=1e-6)
-    assert torch.allclose(p.pre, layout.pre_tanh(rows, p.x[..., :6]), atol=1e-6)
-    assert torch.allclose(p.out, torch.tanh(p.pre))
+    assert torch.allclose(p.pre, layout.pre_output(rows, p.x[..., :6]), atol=1e-6)
+    assert torch.allclose(p.out, squash(p.pre))
+    if output == "clip":  # the edge and the inside of the box both occur
+        assert (p.out.abs() == 1).any() and (p.out.abs() < 1).any()
 
 
 @pytest.mark.parametrize("kind", list(KINDS))
@@ -123,6 +128,23 @@ def test_gradients_match_the_plain_reference(kind: str, obs: list[int], act: lis
         assert torch.allclose(ln.critic_opt.grad[i], gc, rtol=1e-4, atol=1e-6), (kind, i)
         assert torch.allclose(ln.actor_opt.grad[i], ga, rtol=1e-4, atol=1e-5), (kind, i)
         assert ga.abs().sum() > 0
+
+
+@pytest.mark.parametrize("kind", ["3dpg", "maddpg"])
+def test_clip_output_gradients_match_the_plain_reference(kind: str) -> None:
+    # the glorot head (no out_init) puts about 40 % of the actions on the box's edge
+    ln = make(KINDS[kind], [6, 7, 6], [1, 2, 2], actor=entity_net(output="clip"))
+    ref = ReferenceUpdate(ln, kind)
+    actors = ln.actors.clone()
+    ln.train_step()
+    edge = inside = 0
+    for i in range(ln.n_agents):
+        ga = ref.actor_grad(actors, ln.critics[0, i], i)
+        assert torch.allclose(ln.actor_opt.grad[i], ga, rtol=1e-4, atol=1e-5), (kind, i)
+        assert ga.abs().sum() > 0
+        a = ref.tower(actors[0, i, i], torch.randn(64, 19), i)
+        edge, inside = edge + int((a.abs() == 1).sum()), inside + int((a.abs() < 1).sum())
+    assert edge > 0 and inside > 0
 
 
 def test_the_plain_loop_takes_the_same_steps_with_entity_actors() -> None:

@@ -8,9 +8,9 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from learners.nets import MlpLayout, MlpPass, mlp_backward, mlp_forward
+from learners.nets import MlpLayout, MlpPass, activation_backward, mlp_backward, mlp_forward
 
-ACT = {"gelu": F.gelu, "relu": torch.relu, "tanh": torch.tanh}
+ACT = {"gelu": F.gelu, "relu": torch.relu, "tanh": torch.tanh, "clip": F.hardtanh}
 
 
 def test_paper_actor_has_986_parameters() -> None:
@@ -62,11 +62,11 @@ def _reference(
 
 
 @pytest.mark.parametrize("act", ["gelu", "relu", "tanh"])
-@pytest.mark.parametrize("out_act", [None, "tanh"])
+@pytest.mark.parametrize("out_act", [None, "tanh", "clip"])
 def test_reference_backward_matches_autograd(act: str, out_act: str | None) -> None:
     torch.manual_seed(0)
     layout = MlpLayout((4, 6, 5, 3))
-    rows = torch.randn(3, layout.n_params, dtype=torch.float64) * 0.5
+    rows = torch.randn(3, layout.n_params, dtype=torch.float64) * 1.5
     x = torch.randn(3, 7, 4, dtype=torch.float64)
     g = torch.randn(3, 7, 3, dtype=torch.float64)
     cache = mlp_forward(layout.layers(rows), x, act, out_act)
@@ -87,16 +87,21 @@ def test_reference_backward_matches_autograd(act: str, out_act: str | None) -> N
     gr, gx = torch.autograd.grad((out * g).sum(), (r, xr))
     assert torch.allclose(grads, gr)
     assert dx is not None and torch.allclose(dx, gx[:, :, 1:3])
+    if out_act == "clip":  # both sides of the box's edge are exercised
+        assert (cache.out.abs() == 1).any() and (cache.out.abs() < 1).any()
 
 
+@pytest.mark.parametrize("out_act", ["tanh", "clip"])
 @pytest.mark.parametrize("hidden", [(), (6,), (6, 5)])
-def test_mlp_pass_matches_autograd_for_the_first_n_networks(hidden: tuple[int, ...]) -> None:
+def test_mlp_pass_matches_autograd_for_the_first_n_networks(
+    hidden: tuple[int, ...], out_act: str
+) -> None:
     torch.manual_seed(1)
     layout = MlpLayout((4, *hidden, 3))
     t, n, batch = 4, 2, 5
-    rows = torch.randn(t, layout.n_params) * 0.5
+    rows = torch.randn(t, layout.n_params) * (0.5 if out_act == "tanh" else 1.0)
     grads = torch.zeros(n, layout.n_params)
-    p = MlpPass(layout, rows, batch, "gelu", "tanh", n_back=n, grads=grads, input_grad=True)
+    p = MlpPass(layout, rows, batch, "gelu", out_act, n_back=n, grads=grads, input_grad=True)
     x = torch.randn(t, batch, 4)
     p.x[..., :4] = x
     p.x[..., 4] = 1.0  # the folded bias column
@@ -105,12 +110,28 @@ def test_mlp_pass_matches_autograd_for_the_first_n_networks(hidden: tuple[int, .
     dx = p.backward(g)
     r = rows.clone().requires_grad_()
     xr = x.clone().requires_grad_()
-    ref = _reference(r, layout, xr, "gelu", "tanh")
+    ref = _reference(r, layout, xr, "gelu", out_act)
     assert torch.allclose(out, ref.detach(), atol=1e-6)
     gr, gx = torch.autograd.grad((ref[:n] * g).sum(), (r, xr))
     assert torch.allclose(grads, gr[:n], atol=1e-5)
     assert torch.all(gr[n:] == 0)
     assert dx is not None and torch.allclose(dx, gx[:n], atol=1e-5)
+    if out_act == "clip":  # some outputs sit on the box's edge, where no gradient passes
+        assert (out[:n].abs() == 1).any() and (out[:n].abs() < 1).any()
+
+
+def test_a_clip_output_is_the_identity_inside_the_box_and_its_edge_outside() -> None:
+    """What ``clip`` is for: the box's edge at a finite pre-activation, which tanh never
+    reaches, and the pre-activation itself inside the box."""
+    layout = MlpLayout((1, 1))
+    rows = torch.tensor([[1.0, 0.0], [1.0, 0.0]])  # w = 1, b = 0: the output is the input
+    x = torch.tensor([-3.0, -1.0, -0.25, 0.0, 0.5, 1.0, 2.0]).view(1, -1, 1).expand(2, -1, 1)
+    got = {o: MlpPass(layout, rows, 7, "gelu", o) for o in ("clip", "tanh")}
+    for p in got.values():
+        p.x[..., :1], p.x[..., 1] = x, 1.0
+    clip, tanh = (got[o].forward()[0, :, 0].tolist() for o in ("clip", "tanh"))
+    assert clip == [-1.0, -1.0, -0.25, 0.0, 0.5, 1.0, 1.0]
+    assert all(abs(v) < 1.0 for v in tanh) and tanh[-1] < 0.97
 
 
 def test_mlp_pass_sharing_buffers_reads_its_own_weights() -> None:
@@ -136,3 +157,15 @@ def test_mlp_pass_sharing_buffers_reads_its_own_weights() -> None:
     out = small.forward()
     ref = _reference(both[:2], layout, x, "gelu", None)
     assert torch.allclose(out, ref, atol=1e-6)
+
+
+@pytest.mark.parametrize("in_place", [False, True])
+def test_the_clip_backward_passes_the_gradient_strictly_inside_the_box(in_place: bool) -> None:
+    pre = torch.tensor([-2.0, -1.0, -0.5, 0.0, 0.999, 1.0, 3.0], requires_grad=True)
+    post = pre.detach().clamp(-1.0, 1.0)
+    grad = torch.arange(1.0, 8.0)
+    out = grad.clone() if in_place else None
+    got = activation_backward("clip", grad.clone() if out is None else out, pre, post, out=out)
+    assert got.tolist() == [0.0, 0.0, 3.0, 4.0, 5.0, 0.0, 0.0]
+    (want,) = torch.autograd.grad((F.hardtanh(pre) * grad).sum(), pre)
+    assert torch.equal(got, want)

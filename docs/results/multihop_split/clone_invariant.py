@@ -39,7 +39,7 @@ class EntityActor(torch.nn.Module):
         self.row = torch.nn.Parameter(layout.init(torch.Generator().manual_seed(0), 2, 0.0))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return torch.tanh(self.layout.pre_tanh(self.row.unsqueeze(0), x.unsqueeze(0))[0])
+        return torch.tanh(self.layout.pre_output(self.row.unsqueeze(0), x.unsqueeze(0))[0])
 
 
 def main(part: int, actor: str, steps: int, episodes: int, rounds: int) -> None:
