@@ -49,9 +49,10 @@ __all__ = [
 
 ACTOR_OUTPUTS = ("tanh", "clip")
 """The actor output squashings onto the action box [-1, 1]: ``tanh`` (the paper's) reaches
-the box's edge only in the limit; ``clip`` (hardtanh, the identity inside the box) reaches
-it at a pre-activation of +-1, so a linear pre-activation can be a task's own saturated
-controller, e.g. spread's ``clip(offset / max_displacement)``."""
+the box's edge only in the limit; ``clip`` (the identity inside the box) reaches it at a
+pre-activation of +-1, so a linear pre-activation can be a task's own saturated
+controller, e.g. spread's ``clip(offset / max_displacement)``. Its gradient on the edge
+passes only where it points back into the box (``learners.nets.clip_backward``)."""
 
 
 @dataclass(frozen=True)
@@ -94,8 +95,9 @@ class NetConfig(ConfigBase):
     output: str = param(
         "tanh",
         doc="actors only: the squashing of the last layer onto the action box, tanh (the "
-        "paper's) or clip (hardtanh: the identity inside [-1, 1], so the box's edge is "
-        "reached at a finite pre-activation); a critic's output is linear",
+        "paper's) or clip (the identity inside [-1, 1], so the box's edge is reached at a "
+        "finite pre-activation; on the edge only a gradient back inside passes); a "
+        "critic's output is linear",
         choices=ACTOR_OUTPUTS,
     )
 

@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import torch
 import torch.nn.functional as F
@@ -31,6 +32,7 @@ __all__ = [
     "MlpLayout",
     "MlpPass",
     "activation_backward",
+    "clip_backward",
     "mlp_backward",
     "mlp_forward",
     "squash",
@@ -127,7 +129,37 @@ class MlpLayout:
         return row
 
 
-_ACT = {"gelu": F.gelu, "relu": torch.relu, "tanh": torch.tanh, "clip": F.hardtanh}
+def clip_backward(grad: Tensor, post: Tensor, out: Tensor | None = None) -> Tensor:
+    """The ``clip`` output's gradient: ``grad`` (d loss / d action) passes inside the box and,
+    on its edge, where descent would move the action back inside; only a push further out
+    is dropped. A plain hardtanh drops every gradient on the edge, and in a DDPG actor step
+    that is a trap: once the critic's early slope has pushed the actions onto the edge, the
+    critic can no longer call them back (a 3DPG run on the D = 4 split task had every
+    action number at +-1 within 10,000 steps). ``out`` may alias ``grad``."""
+    outward = (post.abs() >= 1.0) & (post * grad < 0.0)
+    if out is None:
+        return grad.masked_fill(outward, 0.0)
+    if out.data_ptr() != grad.data_ptr():
+        out.copy_(grad)
+    return out.masked_fill_(outward, 0.0)
+
+
+class _Clip(torch.autograd.Function):
+    """``clamp(z, -1, 1)`` with :func:`clip_backward` as its gradient."""
+
+    @staticmethod
+    def forward(ctx: Any, z: Tensor) -> Tensor:
+        post = z.clamp(-1.0, 1.0)
+        ctx.save_for_backward(post)
+        return post
+
+    @staticmethod
+    def backward(ctx: Any, grad: Tensor) -> Tensor:
+        (post,) = ctx.saved_tensors
+        return clip_backward(grad, post)
+
+
+_ACT = {"gelu": F.gelu, "relu": torch.relu, "tanh": torch.tanh, "clip": _Clip.apply}
 
 
 def squash(name: str, z: Tensor, out: Tensor | None = None) -> Tensor:
@@ -158,8 +190,8 @@ def activation_backward(
 ) -> Tensor:
     """Gradient through an activation, given its input ``pre`` and output ``post``.
 
-    ``out`` may alias ``grad`` (the update is elementwise). ``clip`` reads ``post``: it is
-    strictly inside (-1, 1) exactly where the input is, so an in-place output serves.
+    ``out`` may alias ``grad`` (the update is elementwise). ``clip`` reads ``post`` only
+    (:func:`clip_backward`), so an in-place output serves.
     """
     aten = torch.ops.aten
     if name == "gelu":
@@ -175,9 +207,7 @@ def activation_backward(
             return aten.threshold_backward(grad, post, 0)
         return aten.threshold_backward.grad_input(grad, post, 0, grad_input=out)
     if name == "clip":
-        if out is None:
-            return aten.hardtanh_backward(grad, post, -1.0, 1.0)
-        return aten.hardtanh_backward.grad_input(grad, post, -1.0, 1.0, grad_input=out)
+        return clip_backward(grad, post, out)
     raise ValueError(f"activation: unknown {name!r}")
 
 

@@ -15,6 +15,7 @@ from learners import MaddpgConfig, NetConfig, ThreeDpgConfig, build_learners
 from learners.config import DdpgConfig
 from learners.conformance import check_learners
 from learners.entity import EntityLayout, EntityPass
+from learners.nets import squash
 from learners.reference import PlainLoop, ReferenceUpdate
 
 SETS = ((0, 2), (4, 1))  # 2 points, then 1 point, in a local state of 6 numbers
@@ -104,12 +105,11 @@ def test_the_pass_backward_is_autograd_of_its_forward_with_the_penalty(output: s
     p.backward(g_out)
     w = rows[:2].clone().requires_grad_(True)
     z = layout.pre_output(w, p.x[:2, :, :6])
-    squash = torch.tanh if output == "tanh" else torch.nn.functional.hardtanh
-    loss = (squash(z) * g_out).sum() + 0.5 * (p.pre_grad_scale * z**2).sum()
+    loss = (squash(output, z) * g_out).sum() + 0.5 * (p.pre_grad_scale * z**2).sum()
     (want,) = torch.autograd.grad(loss, w)
     assert torch.allclose(grads, want, atol=1e-6)
     assert torch.allclose(p.pre, layout.pre_output(rows, p.x[..., :6]), atol=1e-6)
-    assert torch.allclose(p.out, squash(p.pre))
+    assert torch.allclose(p.out, squash(output, p.pre))
     if output == "clip":  # the edge and the inside of the box both occur
         assert (p.out.abs() == 1).any() and (p.out.abs() < 1).any()
 

@@ -8,9 +8,17 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from learners.nets import MlpLayout, MlpPass, activation_backward, mlp_backward, mlp_forward
+from learners.nets import (
+    MlpLayout,
+    MlpPass,
+    activation_backward,
+    clip_backward,
+    mlp_backward,
+    mlp_forward,
+    squash,
+)
 
-ACT = {"gelu": F.gelu, "relu": torch.relu, "tanh": torch.tanh, "clip": F.hardtanh}
+ACT = {"gelu": F.gelu, "relu": torch.relu, "tanh": torch.tanh, "clip": lambda z: squash("clip", z)}
 
 
 def test_paper_actor_has_986_parameters() -> None:
@@ -160,12 +168,32 @@ def test_mlp_pass_sharing_buffers_reads_its_own_weights() -> None:
 
 
 @pytest.mark.parametrize("in_place", [False, True])
-def test_the_clip_backward_passes_the_gradient_strictly_inside_the_box(in_place: bool) -> None:
+def test_the_clip_backward_drops_only_a_push_beyond_the_edge(in_place: bool) -> None:
     pre = torch.tensor([-2.0, -1.0, -0.5, 0.0, 0.999, 1.0, 3.0], requires_grad=True)
     post = pre.detach().clamp(-1.0, 1.0)
-    grad = torch.arange(1.0, 8.0)
+    grad = torch.tensor([1.0, -2.0, 3.0, -4.0, 5.0, -6.0, 7.0])  # d loss / d action
+    # descent moves an action by -grad: at -1 a grad of 1 pushes further out (dropped), a
+    # grad of -2 back in (kept); at +1 a grad of -6 out (dropped), 7 back in (kept)
+    want = [0.0, -2.0, 3.0, -4.0, 5.0, 0.0, 7.0]
     out = grad.clone() if in_place else None
     got = activation_backward("clip", grad.clone() if out is None else out, pre, post, out=out)
-    assert got.tolist() == [0.0, 0.0, 3.0, 4.0, 5.0, 0.0, 0.0]
-    (want,) = torch.autograd.grad((F.hardtanh(pre) * grad).sum(), pre)
-    assert torch.equal(got, want)
+    assert got.tolist() == want
+    assert clip_backward(grad, post).tolist() == want
+    (auto,) = torch.autograd.grad((squash("clip", pre) * grad).sum(), pre)
+    assert auto.tolist() == want
+
+
+def test_an_action_on_the_edge_comes_back_when_the_loss_asks() -> None:
+    """The trap the clip's gradient avoids: an output pushed far past the edge, whose loss
+    now wants it inside. Plain hardtanh passes no gradient there and it never moves."""
+    ends = {}
+    for name, f in (("clip", lambda z: squash("clip", z)), ("hardtanh", F.hardtanh)):
+        z = torch.tensor([3.0, -3.0], requires_grad=True)
+        opt = torch.optim.SGD([z], lr=0.1)
+        for _ in range(300):
+            opt.zero_grad()
+            (f(z) - torch.tensor([0.5, -0.25])).square().sum().backward()
+            opt.step()
+        ends[name] = f(z).tolist()
+    assert ends["clip"] == pytest.approx([0.5, -0.25], abs=1e-4)
+    assert ends["hardtanh"] == [1.0, -1.0]

@@ -6,9 +6,11 @@ flat vector? Behaviour cloning of the scripted ``greedy match`` baseline with DA
 
     python docs/results/multihop_split/clone_invariant.py 8 entity-16-2-4 24000 2000 3
     python docs/results/multihop_split/clone_invariant.py 8 mlp-256-256 60000 2000 3
+    python docs/results/multihop_split/clone_invariant.py 4 entity-16-2-4-clip 24000 2000 3
 
 arguments: the split study's part (4 or 8), the actor ("mlp-W-W..." hidden widths, or
-"entity-WIDTH-LAYERS-HEADS"), Adam steps in all, episodes of the first data set (the
+"entity-WIDTH-LAYERS-HEADS", with "-clip" for ``learner.actor.output: clip`` in place of
+tanh), Adam steps in all, episodes of the first data set (the
 matching flying, with Gaussian noise of std 0, 0.3 or 0.6 drawn per episode, as in
 ``clone_greedy_match.py``), DAgger rounds after it (each adds half as many episodes flown
 by the clone, with noise of std 0 or 0.3, labelled by the matching). Batch 256, step size
@@ -28,18 +30,20 @@ from cosim.evaluation import baseline_configs, baseline_rng, episode_rewards
 from cosim.scenario import load_scenario
 from learners import build_learners
 from learners.entity import EntityLayout
+from learners.nets import squash
 
 
 class EntityActor(torch.nn.Module):
     """The learners' entity actor (``learner.actor.kind: entity``), one parameter row."""
 
-    def __init__(self, layout: EntityLayout) -> None:
+    def __init__(self, layout: EntityLayout, output: str = "tanh") -> None:
         super().__init__()
-        self.layout = layout
+        self.layout, self.output = layout, output
         self.row = torch.nn.Parameter(layout.init(torch.Generator().manual_seed(0), 2, 0.0))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return torch.tanh(self.layout.pre_output(self.row.unsqueeze(0), x.unsqueeze(0))[0])
+        pre = self.layout.pre_output(self.row.unsqueeze(0), x.unsqueeze(0))[0]
+        return squash(self.output, pre)
 
 
 def main(part: int, actor: str, steps: int, episodes: int, rounds: int) -> None:
@@ -53,10 +57,12 @@ def main(part: int, actor: str, steps: int, episodes: int, rounds: int) -> None:
     rng = np.random.default_rng(123)
     x, y = collect(task, expert, None, episodes, [0.0, 0.3, 0.6], rng)
     if actor.startswith("entity"):
-        width, layers, heads = (int(v) for v in actor.split("-")[1:])
+        width, layers, heads = (int(v) for v in actor.split("-")[1:4])
+        output = "clip" if actor.endswith("-clip") else "tanh"
         k = task_cfg.n_landmarks
         sets = ((0, k), (2 * k, part - 1))  # observation [landmarks, others]
-        net: torch.nn.Module = EntityActor(EntityLayout(sets, width, layers, heads, 2))
+        layout = EntityLayout(sets, width, layers, heads, 2)
+        net: torch.nn.Module = EntityActor(layout, output)
     else:
         net = mlp(x.shape[1], tuple(int(h) for h in actor.split("-")[1:]))
     params = sum(p.numel() for p in net.parameters())
