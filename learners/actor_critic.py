@@ -179,7 +179,7 @@ class ActorCriticLearners(Learners):
 
     def _actor_pass_of(self, weights: Tensor, batch: int, **kw: Any) -> MlpPass | EntityPass:
         """The pass that runs the actor rows ``weights`` on batches of ``batch`` states."""
-        layout, out = self.actor_layout, self.cfg.actor.output
+        layout, out = self.actor_layout, self.cfg.actor_output
         if isinstance(layout, EntityLayout):
             return EntityPass(layout, weights, batch, self.max_obs, out_act=out, **kw)
         return MlpPass(layout, weights, batch, self.cfg.actor.activation, out, **kw)

@@ -92,14 +92,6 @@ class NetConfig(ConfigBase):
         2, doc="entity: transformer layers (the last is read at the agent's token)", ge=1
     )
     heads: int = param(4, doc="entity: attention heads (dividing width)", gt=0)
-    output: str = param(
-        "tanh",
-        doc="actors only: the squashing of the last layer onto the action box, tanh (the "
-        "paper's) or clip (the identity inside [-1, 1], so the box's edge is reached at a "
-        "finite pre-activation; on the edge only a gradient back inside passes); a "
-        "critic's output is linear",
-        choices=ACTOR_OUTPUTS,
-    )
 
     def _check(self) -> None:
         if self.kind != "entity":
@@ -244,7 +236,7 @@ class ActorCriticConfig(LearnerConfig):
     """
 
     actor: NetConfig = dataclasses.field(
-        default_factory=_actor_net, metadata=meta("actor tower (tanh or clip output)")
+        default_factory=_actor_net, metadata=meta("actor tower (its output: actor_output)")
     )
     critic: NetConfig = dataclasses.field(
         default_factory=_critic_net, metadata=meta("critic (linear output)")
@@ -281,6 +273,13 @@ class ActorCriticConfig(LearnerConfig):
     learning_starts: int = param(
         1280, doc="an agent trains once its replay holds this many tuples (10 x batch)", gt=0
     )
+    actor_output: str = param(
+        "tanh",
+        doc="the squashing of the actor's last layer onto the action box: tanh (the paper's) "
+        "or clip (the identity inside [-1, 1], so the box's edge is reached at a finite "
+        "pre-activation; on the edge only a gradient back inside passes)",
+        choices=ACTOR_OUTPUTS,
+    )
     actor_preact_reg: float = param(
         0.0,
         doc="weight c of c * mean(z^2), z the actor's outputs before tanh or clip, added to "
@@ -314,12 +313,6 @@ class ActorCriticConfig(LearnerConfig):
             raise FieldError("gamma_ramp", f"must be [first, last] with first <= last, got {got}")
         if self.critic.kind != "mlp":
             raise FieldError("critic.kind", f"the critic is an mlp, got {self.critic.kind!r}")
-        if self.critic.output != "tanh":
-            raise FieldError(
-                "critic.output",
-                f"a critic's output is linear; output is an actor setting, got "
-                f"{self.critic.output!r}",
-            )
         cols = self.critic_state_columns
         if cols is not None:
             if not cols:

@@ -102,7 +102,7 @@ class ReferenceUpdate:
     def tower(self, row: Tensor, s: Tensor, j: int) -> Tensor:
         """The action the actor ``row`` takes for agent j's observation in ``s``."""
         pre = self.pre_output(row, s, j)
-        return squash(self.ln.cfg.actor.output, pre)[:, : self.ln.act_dims[j]]
+        return squash(self.ln.cfg.actor_output, pre)[:, : self.ln.act_dims[j]]
 
     def q(self, row: Tensor, s: Tensor, a: Tensor, i: int) -> Tensor:
         """Agent i's critic ``row`` at (state, action): the global state's critic columns and

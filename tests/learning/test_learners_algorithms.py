@@ -14,10 +14,8 @@ import pytest
 import torch
 from learner_batches import KINDS, make
 
-from channels.fields import FieldError
 from learners import (
     MaddpgConfig,
-    NetConfig,
     OptimizerConfig,
     ThreeDpgConfig,
 )
@@ -64,11 +62,10 @@ def test_actor_preact_penalty_gradient_matches_the_reference(kind: str) -> None:
 
 @pytest.mark.parametrize("kind", list(KINDS))
 def test_a_clip_output_trains_as_the_reference_says(kind: str) -> None:
-    """With ``actor.output: clip`` the towers' outputs, the gradients (none through an
+    """With ``actor_output: clip`` the towers' outputs, the gradients (none through an
     output on the box's edge) and the penalty all follow the plain reference."""
     obs, act = [2, 4, 3], [1, 2, 2]
-    net = NetConfig(hidden=(5,), out_init=0.0, init="torch_default", output="clip")
-    ln = make(KINDS[kind], obs, act, actor=net, actor_preact_reg=0.1)
+    ln = make(KINDS[kind], obs, act, actor_output="clip", actor_preact_reg=0.1)
     with torch.no_grad():  # outputs on both sides of the box's edge
         ln.actors[:, :, :, -ln.actor_layout.sizes[-1] :] += 0.8
     ref = ReferenceUpdate(ln, kind)
@@ -88,11 +85,6 @@ def test_a_clip_output_trains_as_the_reference_says(kind: str) -> None:
         tanh.actors.copy_(actors)
     tanh.train_step()
     assert not torch.allclose(tanh.actor_opt.grad, ln.actor_opt.grad, atol=1e-4)
-
-
-def test_a_critic_output_setting_is_refused() -> None:
-    with pytest.raises(FieldError, match=r"critic\.output"):
-        ThreeDpgConfig(critic=NetConfig(hidden=(8,), output="clip"))
 
 
 @pytest.mark.parametrize("kind", ["3dpg", "maddpg"])

@@ -133,7 +133,7 @@ def test_gradients_match_the_plain_reference(kind: str, obs: list[int], act: lis
 @pytest.mark.parametrize("kind", ["3dpg", "maddpg"])
 def test_clip_output_gradients_match_the_plain_reference(kind: str) -> None:
     # the glorot head (no out_init) puts about 40 % of the actions on the box's edge
-    ln = make(KINDS[kind], [6, 7, 6], [1, 2, 2], actor=entity_net(output="clip"))
+    ln = make(KINDS[kind], [6, 7, 6], [1, 2, 2], actor=entity_net(), actor_output="clip")
     ref = ReferenceUpdate(ln, kind)
     actors = ln.actors.clone()
     ln.train_step()

@@ -1,4 +1,4 @@
-"""``learner.actor.output: clip`` end to end: a scenario run with it trains, repeats, and
+"""``learner.actor_output: clip`` end to end: a scenario run with it trains, repeats, and
 differs from the tanh run of the same seed (the setting reaches the actors)."""
 
 from __future__ import annotations
@@ -12,8 +12,8 @@ TINY = "scenarios/tiny/multihop_split_d4.yaml"
 
 
 def test_a_clip_actor_run_trains_repeats_and_differs_from_tanh(tmp_path) -> None:
-    clip = load_scenario(TINY, ["learner.actor.output=clip"])
-    assert clip.learner.actor.output == "clip"
+    clip = load_scenario(TINY, ["learner.actor_output=clip"])
+    assert clip.learner.actor_output == "clip"
     for name in ("a", "b"):
         run_to_dir(clip, tmp_path / name, progress=False)
     run_to_dir(load_scenario(TINY), tmp_path / "tanh", progress=False)

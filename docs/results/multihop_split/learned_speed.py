@@ -30,7 +30,7 @@ def main(paths: list[str]) -> None:
         task, ln = build_task(sc.task), run.learners()
         for s in SPEEDS:
             r = episode_rewards(task, Slowed(ln, s), 500, baseline_rng(0)).mean()
-            print(f"{path},{sc.seed},{sc.learner.actor.output},{s},{r:.4f}", flush=True)
+            print(f"{path},{sc.seed},{sc.learner.actor_output},{s},{r:.4f}", flush=True)
 
 
 if __name__ == "__main__":
