@@ -220,7 +220,6 @@ class EntityPass:
     ) -> None:
         t, dev = weights.shape[0], weights.device
         self.layout, self.weights, self.n_back, self.grads = layout, weights, n_back, grads
-        squash(out_act, torch.zeros(()))  # refuse an unknown output before any step
         self.out_act = out_act
         self.x = torch.empty(t, batch, n_inputs + 1, device=dev)
         self._out = out if out is not None else torch.empty(t, batch, layout.n_out, device=dev)

@@ -54,4 +54,27 @@ def make(
     return learners
 
 
+def assert_clip_step_matches_reference(
+    ln: ActorCriticLearners, kind: str, atol: float, samples: int = 64
+) -> None:
+    """One ``train_step`` of learners with ``actor_output: clip`` gives each agent the
+    reference's actor gradient, and the own actors put some actions on the box's edge and
+    some inside it (so both sides of the clip's gradient are exercised)."""
+    import torch
+
+    from learners.reference import ReferenceUpdate
+
+    ref = ReferenceUpdate(ln, kind)
+    actors = ln.actors.clone()
+    ln.train_step()
+    edge = inside = 0
+    for i in range(ln.n_agents):
+        ga = ref.actor_grad(actors, ln.critics[0, i], i)
+        assert torch.allclose(ln.actor_opt.grad[i], ga, rtol=1e-4, atol=atol), (kind, i)
+        assert ga.abs().sum() > 0
+        a = ref.tower(actors[0, i, i], torch.randn(samples, ln.state_dim), i)
+        edge, inside = edge + int((a.abs() == 1).sum()), inside + int((a.abs() < 1).sum())
+    assert edge > 0 and inside > 0
+
+
 KINDS = {"3dpg": ThreeDpgConfig, "maddpg": MaddpgConfig, "ddpg": DdpgConfig}

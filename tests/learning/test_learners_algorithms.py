@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from learner_batches import KINDS, make
+from learner_batches import KINDS, assert_clip_step_matches_reference, make
 
 from learners import (
     MaddpgConfig,
@@ -62,24 +62,14 @@ def test_actor_preact_penalty_gradient_matches_the_reference(kind: str) -> None:
 
 @pytest.mark.parametrize("kind", list(KINDS))
 def test_a_clip_output_trains_as_the_reference_says(kind: str) -> None:
-    """With ``actor_output: clip`` the towers' outputs, the gradients (none through an
-    output on the box's edge) and the penalty all follow the plain reference."""
+    """With ``actor_output: clip`` the towers' outputs, the gradients (on the box's edge
+    only those pointing back inside) and the penalty all follow the plain reference."""
     obs, act = [2, 4, 3], [1, 2, 2]
     ln = make(KINDS[kind], obs, act, actor_output="clip", actor_preact_reg=0.1)
     with torch.no_grad():  # outputs on both sides of the box's edge
         ln.actors[:, :, :, -ln.actor_layout.sizes[-1] :] += 0.8
-    ref = ReferenceUpdate(ln, kind)
     actors = ln.actors.clone()
-    ln.train_step()
-    edge = inside = 0
-    for i in range(ln.n_agents):
-        ga = ref.actor_grad(actors, ln.critics[0, i], i)
-        assert torch.allclose(ln.actor_opt.grad[i], ga, rtol=1e-4, atol=1e-6), (kind, i)
-        assert ga.abs().sum() > 0
-        a = ref.tower(actors[0, i, i], torch.randn(64, sum(obs)), i)
-        edge += int((a.abs() == 1).sum())
-        inside += int((a.abs() < 1).sum())
-    assert edge > 0 and inside > 0
+    assert_clip_step_matches_reference(ln, kind, atol=1e-6)
     tanh = make(KINDS[kind], obs, act, actor_preact_reg=0.1)
     with torch.no_grad():
         tanh.actors.copy_(actors)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 import torch.nn.functional as F
-from learner_batches import KINDS, make
+from learner_batches import KINDS, assert_clip_step_matches_reference, make
 
 from channels.fields import FieldError
 from learners import MaddpgConfig, NetConfig, ThreeDpgConfig, build_learners
@@ -134,17 +134,7 @@ def test_gradients_match_the_plain_reference(kind: str, obs: list[int], act: lis
 def test_clip_output_gradients_match_the_plain_reference(kind: str) -> None:
     # the glorot head (no out_init) puts about 40 % of the actions on the box's edge
     ln = make(KINDS[kind], [6, 7, 6], [1, 2, 2], actor=entity_net(), actor_output="clip")
-    ref = ReferenceUpdate(ln, kind)
-    actors = ln.actors.clone()
-    ln.train_step()
-    edge = inside = 0
-    for i in range(ln.n_agents):
-        ga = ref.actor_grad(actors, ln.critics[0, i], i)
-        assert torch.allclose(ln.actor_opt.grad[i], ga, rtol=1e-4, atol=1e-5), (kind, i)
-        assert ga.abs().sum() > 0
-        a = ref.tower(actors[0, i, i], torch.randn(64, 19), i)
-        edge, inside = edge + int((a.abs() == 1).sum()), inside + int((a.abs() < 1).sum())
-    assert edge > 0 and inside > 0
+    assert_clip_step_matches_reference(ln, kind, atol=1e-5)
 
 
 def test_the_plain_loop_takes_the_same_steps_with_entity_actors() -> None:

@@ -18,11 +18,9 @@ import sys
 
 import numpy as np
 import torch
+from learned_speed import trained  # the script beside this one
 
 from cosim.evaluation import baseline_rng
-from cosim.results import load_run
-from cosim.scenario import scenario_from_dict
-from cosim.tasks import build_task
 from learners.reference import ReferenceUpdate
 
 EPISODES, EARLY = 100, 4
@@ -31,9 +29,7 @@ EPISODES, EARLY = 100, 4
 def main(paths: list[str]) -> None:
     print("run,seed,pairs,actor_speed,faster_better,dq_mean,dq_per_step")
     for path in paths:
-        run = load_run(path)
-        sc = scenario_from_dict(run.config)
-        task, ln = build_task(sc.task), run.learners()
+        sc, task, ln = trained(path)
         ref = ReferenceUpdate(ln)
         rng = baseline_rng(0)
         states, actions = [], []

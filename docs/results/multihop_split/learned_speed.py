@@ -11,6 +11,7 @@ including the last, short ones before a stop (which it overshoots).
 from __future__ import annotations
 
 import sys
+from typing import Any
 
 from greedy_speed import Slowed  # the script beside this one
 
@@ -22,12 +23,17 @@ from cosim.tasks import build_task
 SPEEDS = (1.0, 1.2, 1.4, 1.7)
 
 
+def trained(path: str) -> tuple[Any, Any, Any]:
+    """A finished run's scenario, a fresh task of it and its final learners."""
+    run = load_run(path)
+    sc = scenario_from_dict(run.config)
+    return sc, build_task(sc.task), run.learners()
+
+
 def main(paths: list[str]) -> None:
     print("run,seed,output,speed,reward")
     for path in paths:
-        run = load_run(path)
-        sc = scenario_from_dict(run.config)
-        task, ln = build_task(sc.task), run.learners()
+        sc, task, ln = trained(path)
         for s in SPEEDS:
             r = episode_rewards(task, Slowed(ln, s), 500, baseline_rng(0)).mean()
             print(f"{path},{sc.seed},{sc.learner.actor_output},{s},{r:.4f}", flush=True)
