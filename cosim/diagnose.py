@@ -9,7 +9,8 @@ and this module measures:
   exp(-angle);
 - the action geometry: mean ``|a|``, the fraction of action numbers at the tanh's flat
   part (``saturated``: |a_k| > 0.99), the mean tanh slope ``1 - a_k^2`` (how much of the
-  critic's gradient reaches the actor's last layer), and how concentrated the action
+  critic's gradient reaches the actor's last layer; NaN for ``actor_output: clip``, whose
+  slope is 1 inside the box and whose edge share is ``saturated``), and how concentrated the action
   directions are (``direction_R``: the mean resultant length over all agents and steps, 1
   for one fixed direction) and their mean direction in degrees;
 - the critic's view: ``q`` = mean Q_i(s, mu(s)) at the first step of an episode beside
@@ -337,7 +338,7 @@ def diagnose_run(run: Any, episodes: int = 100, learners: Any = None) -> dict[st
         "angle_factor": float(np.mean(np.exp(-np.asarray(angles)))),
         "action_norm": float(np.linalg.norm(per_agent, axis=1).mean()),
         "saturated": float((np.abs(a) > SATURATED).mean()),
-        "tanh_slope": float((1 - a**2).mean()),
+        "tanh_slope": float((1 - a**2).mean()) if sc.learner.actor_output == "tanh" else math.nan,
         "direction_R": float(np.hypot(np.cos(dirs).mean(), np.sin(dirs).mean())),
         "direction_deg": float(math.degrees(math.atan2(np.sin(dirs).mean(), np.cos(dirs).mean()))),
         "q": float(np.mean(q0)),

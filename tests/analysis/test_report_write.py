@@ -290,9 +290,18 @@ def _diagnosed_3dpg_run(
     from cosim.scenario import scenario_from_dict
 
     learner = {"kind": "3dpg", "critic": {"hidden": critic}, "batch_size": 16}
-    sc = scenario_from_dict({**scenario, "learner": {**learner, "learning_starts": 32}})
+    learner |= {"learning_starts": 32, **scenario.get("learner", {})}
+    sc = scenario_from_dict({**scenario, "learner": learner})
     run_to_dir(sc, run_dir, progress=False)
     return sc, diagnose_sweep(run_dir, episodes=episodes).iloc[0]
+
+
+def test_diagnose_gives_no_tanh_slope_for_a_clip_actor(tmp_path: Path) -> None:
+    """A clip output has slope 1 inside the box: 1 - a^2 would describe a tanh it lacks."""
+    spread = {"steps": 150, "task": {"kind": "spread"}, "learner": {"actor_output": "clip"}}
+    _, row = _diagnosed_3dpg_run(tmp_path / "run", spread, [32, 16], episodes=2)
+    assert np.isnan(row["tanh_slope"])
+    assert 0.0 <= row["saturated"] <= 1.0 and np.isfinite(row["q"])
 
 
 def test_diagnose_agrees_with_the_post_hoc_evaluation(tmp_path: Path) -> None:
