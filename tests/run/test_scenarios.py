@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from cosim.runner import run_to_dir
-from cosim.scenario import load_scenario, read_yaml
+from cosim.scenario import load_scenario, read_yaml, scenario_to_dict
 from cosim.sweep import run_sweep
 
 ROOT = Path(__file__).resolve().parents[2] / "scenarios"
@@ -48,3 +48,25 @@ def test_full_scenario_runs_shortened(path: Path, tmp_path: Path) -> None:
     if "sweep" in read_yaml(path):
         overrides.append("sweep.seeds=[0]")
     _run(path, tmp_path / path.stem, overrides)
+
+
+@pytest.mark.parametrize(
+    ("d", "sets"), [(4, "[0, 4, 8, 3]"), (8, "[0, 8, 16, 7]")], ids=["d4", "d8"]
+)
+def test_entity_sweep_files_are_the_sharp_files_with_the_reported_sets(d: int, sets: str) -> None:
+    """multihop_entity_dD.yaml resolves to the config of the documented runs:
+    multihop_sharp_dD.yaml with the entity actor's and the schedule's ``--set``s."""
+    entity = scenario_to_dict(load_scenario(ROOT / f"multihop_entity_d{d}.yaml"))
+    sharp = scenario_to_dict(
+        load_scenario(
+            ROOT / f"multihop_sharp_d{d}.yaml",
+            [
+                f"learner.actor={{kind: entity, sets: {sets}, width: 16, layers: 2, heads: 4, "
+                "out_init: 0.01}",
+                "network.schedule={kind: share, policy_share: 0.5}",
+            ],
+        )
+    )
+    entity.pop("sweep")
+    sharp.pop("sweep")
+    assert entity == sharp

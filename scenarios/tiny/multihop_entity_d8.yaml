@@ -1,0 +1,35 @@
+# CI-sized version of multihop_entity_d8.yaml: 4 epochs of 25 steps, a small critic,
+# the 2 x 4 grid with flooding at e^-1, the entity actor and half the slots for data.
+name: tiny-multihop-entity-d8
+seed: 0
+steps: 100
+network:
+  topology: {kind: grid, n_agents: 8, rows: 2, cols: 4}
+  channel: {kind: bernoulli, p: e^-1, bits_per_slot: 15000}
+  routing: {kind: flooding}
+  schedule: {kind: share, policy_share: 0.5}
+  slots_per_step: 8
+task:
+  kind: spread
+  n_agents: 8
+  n_landmarks: 8
+  horizon: 25
+  coordination: false
+  coverage_scale: 0.25
+  observation: [landmarks, others]
+  landmark_positions: [-0.75, -0.5, -0.25, -0.5, 0.25, -0.5, 0.75, -0.5,
+                       -0.75, 0.5, -0.25, 0.5, 0.25, 0.5, 0.75, 0.5]
+learner:
+  kind: 3dpg
+  actor: {kind: entity, sets: [0, 8, 16, 7], width: 8, layers: 1, heads: 2, out_init: 0.01}
+  critic: {hidden: [32, 16]}
+  gamma: 0.7
+  batch_size: 16
+  learning_starts: 32
+  replay_capacity: 1000
+  exploration: {kind: ou, theta: 0.15, sigma: 0.2, dt: 1.0, reset: never}
+train: {eval_every: 2, eval_episodes: 1, checkpoint_every: 2}
+sweep:
+  seeds: [0]
+  configs:
+    - {label: "d8,grid,flooding,lambda=e^-1,entity,share=0.5,scale=0.25", set: {}}
