@@ -85,6 +85,7 @@ __all__ = [
     "fly_split",
     "least_distance_assignment",
     "plot_rewards_by_step",
+    "returns_from",
     "rewards_by_step",
 ]
 
@@ -208,7 +209,7 @@ def _reach_actions(
     return out
 
 
-def _returns_from(r: np.ndarray, t: int, gamma: float) -> np.ndarray:
+def returns_from(r: np.ndarray, t: int, gamma: float) -> np.ndarray:
     """Discounted return of each episode (``r``: [episodes, horizon], or [episodes,
     horizon, agents] for each agent's own) from step ``t``, the last reward held after the
     horizon (as the critic bootstraps through it)."""
@@ -316,7 +317,7 @@ def diagnose_run(run: Any, episodes: int = 100, learners: Any = None) -> dict[st
     d = ln.n_agents
     per_agent = a.reshape(len(a), d, -1)[:, :, :2].reshape(-1, 2)
     dirs = np.arctan2(per_agent[:, 1], per_agent[:, 0])
-    mc, mc_slow = _returns_from(own_r, 0, gamma), _returns_from(slow_own_r, 0, gamma)
+    mc, mc_slow = returns_from(own_r, 0, gamma), returns_from(slow_own_r, 0, gamma)
     first = np.arange(episodes) * horizon
     late = first + reach_at  # the same states in both replays: everything before is the policy
     q0, q_slow, reach_gain, radial = [], [], [], []
@@ -350,7 +351,7 @@ def diagnose_run(run: Any, episodes: int = 100, learners: Any = None) -> dict[st
         "reach_q_gain": float(np.mean(reach_gain)),
         "reach_mc_gain": float(
             (
-                _returns_from(reach_own_r, reach_at, gamma) - _returns_from(own_r, reach_at, gamma)
+                returns_from(reach_own_r, reach_at, gamma) - returns_from(own_r, reach_at, gamma)
             ).mean()
         ),
         **assignment_measures(starts, ends, sites),

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cosim.diagnose import _reach_actions, _returns_from
+from cosim.diagnose import _reach_actions, returns_from
 from cosim.tasks.spread import SpreadConfig, coverage_distance
 
 
@@ -14,13 +14,13 @@ def test_returns_from_a_step_hold_the_last_reward_after_the_horizon() -> None:
     r = np.array([[1.0, 2.0, 3.0], [0.0, 0.0, 1.0]])
     gamma = 0.5
     # from step 1: 2 + 0.5 * 3, then 3 held: 0.25 * 3 / (1 - 0.5)
-    assert _returns_from(r, 1, gamma) == pytest.approx([2 + 1.5 + 1.5, 0 + 0.5 + 0.5])
+    assert returns_from(r, 1, gamma) == pytest.approx([2 + 1.5 + 1.5, 0 + 0.5 + 0.5])
     # from step 0 over a constant reward c the return is c / (1 - gamma)
-    assert _returns_from(np.full((1, 4), 2.0), 0, 0.9) == pytest.approx([20.0])
+    assert returns_from(np.full((1, 4), 2.0), 0, 0.9) == pytest.approx([20.0])
     # per agent ([episodes, horizon, agents]): each agent's column on its own
     both = np.stack([r, 2 * r], axis=2)
-    np.testing.assert_allclose(_returns_from(both, 1, gamma)[:, 0], _returns_from(r, 1, gamma))
-    np.testing.assert_allclose(_returns_from(both, 1, gamma)[:, 1], 2 * _returns_from(r, 1, gamma))
+    np.testing.assert_allclose(returns_from(both, 1, gamma)[:, 0], returns_from(r, 1, gamma))
+    np.testing.assert_allclose(returns_from(both, 1, gamma)[:, 1], 2 * returns_from(r, 1, gamma))
 
 
 def test_reach_actions_land_on_the_nearest_landmark_or_head_for_it() -> None:

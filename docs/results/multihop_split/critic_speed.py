@@ -24,7 +24,7 @@ import numpy as np
 import torch
 from learned_speed import trained  # the script beside this one
 
-from cosim.diagnose import _returns_from
+from cosim.diagnose import returns_from
 from cosim.evaluation import baseline_rng
 from learners.reference import ReferenceUpdate
 
@@ -62,9 +62,9 @@ def true_gains(task: Any, ln: Any, starts: list, gamma: float) -> np.ndarray:
     for e, start in enumerate(starts):
         base = own_rewards(task, ln, start)[None]
         for t in range(EARLY):
-            g0 = _returns_from(base, t, gamma)[0]
+            g0 = returns_from(base, t, gamma)[0]
             for i in range(ln.n_agents):
-                g1 = _returns_from(own_rewards(task, ln, start, (t, i))[None], t, gamma)[0]
+                g1 = returns_from(own_rewards(task, ln, start, (t, i))[None], t, gamma)[0]
                 gains[e, t, i] = g1[i] - g0[i]
     return gains
 
