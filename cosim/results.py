@@ -436,8 +436,9 @@ def evaluate_runs(runs: Sequence[Run], episodes: int, workers: int = 1) -> list[
     return [float(v) for v in out if v is not None]
 
 
-_NOT_COMPARED = ("seed", "train.checkpoint_every", "traffic.checkpoint_every")
-"""What parts of one sweep may differ in: the seed, and how often runs checkpoint."""
+_NOT_COMPARED = ("seed", "train.checkpoint_every", "traffic.checkpoint_every", "sweep")
+"""What parts of one sweep may differ in: the seed, how often runs checkpoint, and the
+sweep section (a run made with ``cosim run`` from the sweep file keeps it)."""
 
 
 def _comparable(config: dict[str, Any]) -> dict[str, Any]:

@@ -446,15 +446,22 @@ def upgrade_stored(data: dict[str, Any]) -> dict[str, Any]:
 
 def same_scenario(stored: str | dict[str, Any], sc: Scenario) -> bool:
     """Whether a stored resolved scenario (YAML text or data, any version) is ``sc``, both
-    read in today's form (fields added since a run was written take their defaults)."""
+    read in today's form (fields added since a run was written take their defaults).
+
+    The ``sweep`` section is not compared: it says which runs a sweep makes, not what one
+    run computes, so a run made with ``cosim run`` from a sweep file is the same run as
+    the sweep's own run of that config and seed (a sweep adopts it instead of rerunning)."""
     data = yaml.safe_load(stored) if isinstance(stored, str) else stored
     if not isinstance(data, dict):
         return False
     try:  # in today's form: a field added since, with its default, is no difference
-        then = dump_scenario(scenario_from_dict(upgrade_stored(data)))
+        then = yaml.safe_load(dump_scenario(scenario_from_dict(upgrade_stored(data))))
     except ConfigError:
         return False
-    return yaml.safe_load(then) == yaml.safe_load(dump_scenario(sc))
+    now = yaml.safe_load(dump_scenario(sc))
+    then.pop("sweep", None)
+    now.pop("sweep", None)
+    return bool(then == now)
 
 
 def traffic_sizes(sc: Scenario, traffic: TrafficConfig) -> list[Any]:

@@ -7,6 +7,8 @@
 #   function whichever landmark or agent sits in which slot;
 # - half of every step's slots for data (schedule share 0.5) instead of alternating
 #   policy and data steps, so tuples age less.
+# The sweep runs it over flooding at e^-1 (the runs the study's bar is read on) and, as
+# the reference, over the ideal channel (every tuple and policy at every agent at once).
 #   cosim sweep scenarios/multihop_entity_d4.yaml --out runs/multihop_entity_d4 --workers 2
 #   cosim report runs/multihop_entity_d4 --eval-episodes 500
 #   cosim diagnose runs/multihop_entity_d4 --episodes 100
@@ -41,3 +43,5 @@ sweep:
   seeds: [0, 1, 2]
   configs:
     - {label: "d4,grid,flooding,lambda=e^-1,entity,share=0.5,scale=0.25", set: {}}
+    # the ideal channel: every agent has every tuple and policy at once (one hop)
+    - {label: "d4,centralized,entity,scale=0.25", set: {network.topology: {kind: full, n_agents: 4}, network.channel: {kind: ideal}}}

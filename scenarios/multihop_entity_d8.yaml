@@ -5,6 +5,8 @@
 # the local state's 8 landmarks (from column 0) and 7 other agents (from column 16), and
 # half of every step's slots for data (schedule share 0.5). About 6-7 hours a run on 2
 # cores (AMD EPYC); runs checkpoint every 200 epochs and `cosim sweep` resumes them.
+# The sweep runs it over flooding at e^-1 (the runs the study's bar is read on) and, as
+# the reference, over the ideal channel (every tuple and policy at every agent at once).
 #   cosim sweep scenarios/multihop_entity_d8.yaml --out runs/multihop_entity_d8 --workers 2
 #   cosim report runs/multihop_entity_d8 --eval-episodes 500
 #   cosim diagnose runs/multihop_entity_d8 --episodes 100
@@ -42,3 +44,5 @@ sweep:
   seeds: [0, 1, 2]
   configs:
     - {label: "d8,grid,flooding,lambda=e^-1,entity,share=0.5,scale=0.25", set: {}}
+    # the ideal channel: every agent has every tuple and policy at once (one hop)
+    - {label: "d8,centralized,entity,scale=0.25", set: {network.topology: {kind: full, n_agents: 8}, network.channel: {kind: ideal}}}

@@ -30,3 +30,5 @@ sweep:
   seeds: [0]
   configs:
     - {label: "d4,grid,flooding,lambda=e^-1,entity,share=0.5,scale=0.25", set: {}}
+    # the ideal channel: every agent has every tuple and policy at once (one hop)
+    - {label: "d4,centralized,entity,scale=0.25", set: {network.topology: {kind: full, n_agents: 4}, network.channel: {kind: ideal}}}

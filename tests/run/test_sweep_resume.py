@@ -283,6 +283,45 @@ def test_finished_run_of_another_config_is_not_reused(tmp_path: Path) -> None:
         run_sweep(f, out, overrides=["steps=301"], workers=0, progress=False)
 
 
+def test_a_cosim_run_of_the_sweep_file_is_adopted_and_its_results_kept(
+    tmp_path: Path, reference: dict[str, dict], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A run made by hand (``cosim run FILE --set ...``) stores the file's sweep section in
+    its config; placed where the sweep would write that run, the sweep takes it as done."""
+    from cosim.runner import run_to_dir
+    from cosim.scenario import load_scenario
+
+    f, out = _write(tmp_path / "s.yaml", SCENARIO), tmp_path / "out"
+    by_hand = load_scenario(f, ["network.channel.p=0.05", "seed=1"])
+    assert by_hand.sweep is not None  # the stored config keeps the sweep section
+    run_to_dir(by_hand, out / "p=0.05/seed_1", progress=False)
+    assert "sweep:" in (out / "p=0.05/seed_1/config.yaml").read_text()
+    calls: list[str] = []
+    real = cosim.sweep.run_to_dir
+
+    def counting(sc, path, **kw):  # type: ignore[no-untyped-def]
+        calls.append(str(Path(path).relative_to(out)))
+        return real(sc, path, **kw)
+
+    monkeypatch.setattr(cosim.sweep, "run_to_dir", counting)
+    res = run_sweep(f, out, workers=0, progress=False)
+    assert "p=0.05/seed_1" not in calls and (res.skipped, res.ran) == (1, 3)
+    _assert_same(
+        {k: {**v, "config": None} for k, v in _results(out).items()},
+        {k: {**v, "config": None} for k, v in reference.items()},
+    )
+    # a run by hand of another config at that place is still refused
+    run_to_dir(load_scenario(f, ["network.channel.p=0.06", "seed=1"]), tmp_path / "other")
+    from cosim.configload import ConfigError
+
+    for p in (out / "p=0.05/seed_1").iterdir():
+        p.unlink()
+    (out / "p=0.05/seed_1").rmdir()
+    (tmp_path / "other").rename(out / "p=0.05/seed_1")
+    with pytest.raises(ConfigError, match="different config"):
+        run_sweep(f, out, workers=0, progress=False)
+
+
 def test_partial_learning_run_continues_from_its_checkpoint(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
