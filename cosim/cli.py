@@ -10,6 +10,7 @@ import argparse
 import itertools
 import json
 import os
+import shlex
 import sys
 from importlib import resources
 from pathlib import Path
@@ -99,6 +100,13 @@ def cmd_check(args: argparse.Namespace) -> int:
     return 1 if failed else 0
 
 
+def _shell_line(head: list[str], sets: list[str] | None, tail: list[str]) -> str:
+    """A command line to paste into a shell: each ``--set`` value quoted as one word
+    (``learner.actor={kind: entity, ...}`` holds spaces and braces)."""
+    words = [*head, *itertools.chain.from_iterable(("--set", s) for s in sets or [])]
+    return shlex.join([*words, *tail])
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     from cosim import stopping
     from cosim.outputs import check_writable
@@ -115,9 +123,12 @@ def cmd_run(args: argparse.Namespace) -> int:
                 sc, out, resume=args.resume, progress=None if not args.quiet else False
             )
     except stopping.Stopped as exc:
-        again = ["cosim", "run", *([args.file] if args.file else [])]
-        again += [f"--set {s}" for s in args.set or []] + ["--out", str(out), "--resume"]
-        how = f"; resume with: {' '.join(again)}" if exc.checkpointed else ""
+        again = _shell_line(
+            ["cosim", "run", *([args.file] if args.file else [])],
+            args.set,
+            ["--out", str(out), "--resume"],
+        )
+        how = f"; resume with: {again}" if exc.checkpointed else ""
         print(f"{exc}{how}", file=sys.stderr)
         return exc.exit_code
     brief = {k: summary[k] for k in ("name", "steps", "wall_s") if k in summary}
@@ -229,9 +240,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         print(f"error: run {run_id}: {message}", file=sys.stderr)
     print(result.line(), file=sys.stderr)
     if result.stopped is not None:
-        again = ["cosim", "sweep", args.file, *[f"--set {s}" for s in args.set or []]]
-        again += ["--out", args.out]
-        print(f"stopped; resume with: {' '.join(again)}", file=sys.stderr)
+        again = _shell_line(["cosim", "sweep", args.file], args.set, ["--out", args.out])
+        print(f"stopped; resume with: {again}", file=sys.stderr)
         return 128 + result.stopped
     return result.exit_code
 
