@@ -572,15 +572,33 @@ def hops_markdown(h: pd.DataFrame) -> list[str]:
     return lines
 
 
+def wrap_label(label: str, width: int = 28) -> str:
+    """A config label on lines of at most ``width`` characters, broken after its commas
+    (a part longer than that keeps a line of its own)."""
+    lines: list[str] = []
+    for part in str(label).split(","):
+        if lines and len(lines[-1]) + 1 + len(part) <= width:
+            lines[-1] += "," + part
+        else:
+            if lines:
+                lines[-1] += ","
+            lines.append(part)
+    return "\n".join(lines)
+
+
 def fig_speed(d: Data, path: Path) -> str:
     g = d.runs.groupby("label")[["wall_s", "steps_per_s"]].mean().reindex(d.labels)
-    fig, ax = _figure(1, 2, size=(max(7.0, 1.6 * len(d.labels) + 3), 4.0))
+    names = [wrap_label(label) for label in d.labels]
+    tall = sum(n.count("\n") + 1 for n in names)  # the labels' lines set the height
+    fig, ax = _figure(1, 2, size=(9.0, max(3.0, 0.28 * tall + 0.35 * len(names) + 1.2)))
+    y = np.arange(len(names))
     for k, (col, name) in enumerate(
         (("wall_s", "wall time per run (s)"), ("steps_per_s", "steps per second"))
     ):
-        ax[0, k].bar(np.arange(len(d.labels)), g[col])
-        ax[0, k].set_xticks(np.arange(len(d.labels)), d.labels, rotation=20, ha="right")
-        ax[0, k].set(ylabel=name)
+        ax[0, k].barh(y, g[col])
+        ax[0, k].set_yticks(y, names if k == 0 else [""] * len(names))
+        ax[0, k].invert_yaxis()  # the configs top to bottom in sweep order
+        ax[0, k].set(xlabel=name)
     _save(fig, path)
     return "Wall time and steps per second per run, mean over seeds."
 

@@ -472,3 +472,35 @@ def test_diagnose_reads_difference_rewards_against_each_agents_own_return(tmp_pa
     assert row["mc_return"] == pytest.approx(by_hand, rel=1e-9)
     assert row["reward"] == pytest.approx(np.mean(team), abs=1e-12)
     assert row["reward"] > own_r.mean()  # a difference reward is below the team's
+
+
+def test_wrap_label_breaks_after_commas_within_the_width() -> None:
+    from cosim.report import wrap_label
+
+    label = "d4,grid,flooding,lambda=e^-1,entity,share=0.5,scale=0.25"
+    lines = wrap_label(label, 28).split("\n")
+    assert "".join(lines) == label and len(lines) == 2
+    assert all(len(line) <= 29 for line in lines)  # a line may end in its comma
+    assert wrap_label("short") == "short"
+    assert wrap_label("a" * 40 + ",b", 10) == "a" * 40 + ",\nb"
+
+
+def test_speed_figure_keeps_its_axes_with_long_config_labels(tmp_path: Path) -> None:
+    """Config labels of 60 characters once collapsed the axes under constrained layout."""
+    import types
+    import warnings
+
+    from cosim.report import fig_speed
+
+    labels = [
+        "d4,grid,flooding,lambda=e^-1,entity,share=0.5,scale=0.25",
+        "d4,centralized,entity,scale=0.25",
+        "d8,grid,flooding,lambda=e^-1,entity,share=0.5,scale=0.25,kind=maddpg",
+    ]
+    runs = pd.DataFrame(
+        {"label": labels, "wall_s": [4400.0, 4100.0, 9000.0], "steps_per_s": [22.7, 24.2, 5.0]}
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        fig_speed(types.SimpleNamespace(runs=runs, labels=labels), tmp_path / "speed.png")
+    assert (tmp_path / "speed.png").stat().st_size > 0
