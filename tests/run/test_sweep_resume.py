@@ -70,6 +70,19 @@ def _status(out: Path) -> dict[str, str]:
         return {}
 
 
+def _count_runs(monkeypatch: pytest.MonkeyPatch, out: Path) -> list[str]:
+    """The run ids the sweep runs from now on (in this process), in order."""
+    calls: list[str] = []
+    real = cosim.sweep.run_to_dir
+
+    def counting(sc, path, **kw):  # type: ignore[no-untyped-def]
+        calls.append(str(Path(path).relative_to(out)))
+        return real(sc, path, **kw)
+
+    monkeypatch.setattr(cosim.sweep, "run_to_dir", counting)
+    return calls
+
+
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict]:
     tmp = tmp_path_factory.mktemp("ref")
@@ -103,14 +116,7 @@ def test_resume_redoes_partial_and_missing_runs_and_skips_finished(
         for r in ("p=0.3679/seed_0", "p=0.3679/seed_1")
     }
 
-    calls: list[str] = []
-    real = cosim.sweep.run_to_dir
-
-    def counting(sc, path, **kw):  # type: ignore[no-untyped-def]
-        calls.append(str(Path(path).relative_to(out)))
-        return real(sc, path, **kw)
-
-    monkeypatch.setattr(cosim.sweep, "run_to_dir", counting)
+    calls = _count_runs(monkeypatch, out)
     res = run_sweep(f, out, workers=0, progress=False)
     assert sorted(calls) == ["p=0.05/seed_0", "p=0.05/seed_1"]
     assert (res.skipped, res.ran, res.failed) == (2, 2, [])
@@ -296,14 +302,7 @@ def test_a_cosim_run_of_the_sweep_file_is_adopted_and_its_results_kept(
     assert by_hand.sweep is not None  # the stored config keeps the sweep section
     run_to_dir(by_hand, out / "p=0.05/seed_1", progress=False)
     assert "sweep:" in (out / "p=0.05/seed_1/config.yaml").read_text()
-    calls: list[str] = []
-    real = cosim.sweep.run_to_dir
-
-    def counting(sc, path, **kw):  # type: ignore[no-untyped-def]
-        calls.append(str(Path(path).relative_to(out)))
-        return real(sc, path, **kw)
-
-    monkeypatch.setattr(cosim.sweep, "run_to_dir", counting)
+    calls = _count_runs(monkeypatch, out)
     res = run_sweep(f, out, workers=0, progress=False)
     assert "p=0.05/seed_1" not in calls and (res.skipped, res.ran) == (1, 3)
     _assert_same(
