@@ -436,17 +436,17 @@ def evaluate_runs(runs: Sequence[Run], episodes: int, workers: int = 1) -> list[
     return [float(v) for v in out if v is not None]
 
 
-_NOT_COMPARED = ("seed", "train.checkpoint_every", "traffic.checkpoint_every", "sweep")
-"""What parts of one sweep may differ in: the seed, how often runs checkpoint, and the
-sweep section (a run made with ``cosim run`` from the sweep file keeps it)."""
+_NOT_COMPARED = ("seed", "train.checkpoint_every", "traffic.checkpoint_every")
+"""What parts of one sweep may differ in: the seed, how often runs checkpoint, and (in
+:func:`_comparable`) the sections that are not of the run (``NOT_OF_THE_RUN``)."""
 
 
 def _comparable(config: dict[str, Any]) -> dict[str, Any]:
     """A stored config in today's form, without what parts may differ in."""
-    from cosim.scenario import dump_scenario, scenario_from_dict
+    from cosim.scenario import NOT_OF_THE_RUN, dump_scenario, scenario_from_dict
 
     data = yaml.safe_load(dump_scenario(scenario_from_dict(config)))
-    for key in _NOT_COMPARED:
+    for key in (*_NOT_COMPARED, *NOT_OF_THE_RUN):
         *parents, last = key.split(".")
         node = data
         for part in parents:

@@ -444,13 +444,18 @@ def upgrade_stored(data: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+NOT_OF_THE_RUN = ("sweep",)
+"""Top-level sections that say which runs a sweep makes, not what one run computes: a run
+made with ``cosim run`` from a sweep file keeps them in its ``config.yaml``."""
+
+
 def same_scenario(stored: str | dict[str, Any], sc: Scenario) -> bool:
     """Whether a stored resolved scenario (YAML text or data, any version) is ``sc``, both
     read in today's form (fields added since a run was written take their defaults).
 
-    The ``sweep`` section is not compared: it says which runs a sweep makes, not what one
-    run computes, so a run made with ``cosim run`` from a sweep file is the same run as
-    the sweep's own run of that config and seed (a sweep adopts it instead of rerunning)."""
+    The sections of ``NOT_OF_THE_RUN`` are not compared, so a run made with ``cosim run``
+    from a sweep file is the same run as the sweep's own run of that config and seed (a
+    sweep adopts it instead of rerunning)."""
     data = yaml.safe_load(stored) if isinstance(stored, str) else stored
     if not isinstance(data, dict):
         return False
@@ -459,8 +464,9 @@ def same_scenario(stored: str | dict[str, Any], sc: Scenario) -> bool:
     except ConfigError:
         return False
     now = yaml.safe_load(dump_scenario(sc))
-    then.pop("sweep", None)
-    now.pop("sweep", None)
+    for key in NOT_OF_THE_RUN:
+        then.pop(key, None)
+        now.pop(key, None)
     return bool(then == now)
 
 

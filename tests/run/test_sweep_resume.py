@@ -309,6 +309,14 @@ def test_a_cosim_run_of_the_sweep_file_is_adopted_and_its_results_kept(
         {k: {**v, "config": None} for k, v in _results(out).items()},
         {k: {**v, "config": None} for k, v in reference.items()},
     )
+    # and a report reads it beside another part of the sweep (whose runs have no sweep section)
+    from cosim.results import load_parts
+
+    monkeypatch.undo()  # the counting wrapper knows only `out`
+    more = tmp_path / "more"
+    assert run_sweep(f, more, overrides=["sweep.seeds=[2]"], workers=0, progress=False).ran == 2
+    both = load_parts([out, more])
+    assert sorted(both.summaries()["seed"]) == [0, 0, 1, 1, 2, 2]
     # a run by hand of another config at that place is still refused
     run_to_dir(load_scenario(f, ["network.channel.p=0.06", "seed=1"]), tmp_path / "other")
     from cosim.configload import ConfigError
