@@ -64,11 +64,9 @@ def test_sigterm_checkpoints_and_resume_equals_uninterrupted(tmp_path: Path, dat
     f = tmp_path / "s.yaml"
     f.write_text(yaml.safe_dump(data))
     out = tmp_path / "cut"
-    same = "network.channel={kind: bernoulli, p: 0.5}"  # spaces and braces: one shell word
-    if "task" in data:
-        proc = _start(["run", str(f), "--set", same, "--out", str(out), "--quiet"])
-    else:
-        proc = _start(["run", str(f), "--out", str(out), "--quiet"])
+    p = data["network"]["channel"]["p"]
+    same = f"network.channel={{kind: bernoulli, p: {p}}}"  # spaces and braces: one shell word
+    proc = _start(["run", str(f), "--set", same, "--out", str(out), "--quiet"])
     _wait_for("checkpoint.log-*.npz", out, proc)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=120)
@@ -81,7 +79,7 @@ def test_sigterm_checkpoints_and_resume_equals_uninterrupted(tmp_path: Path, dat
     step = int(lines[0].split("after step ")[1].split(",")[0])
     assert 0 < step < data["steps"]
     again = shlex.split(lines[0].split("resume with: ")[1])  # the printed line, as a shell reads it
-    assert again[:2] == ["cosim", "run"] and (same in again) == ("task" in data)
+    assert again[:2] == ["cosim", "run"] and same in again
     r = subprocess.run(
         [sys.executable, "-m", "cosim", *again[1:], "--quiet"],
         capture_output=True,
